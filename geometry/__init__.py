@@ -1,0 +1,1 @@
+"""gmsh builders for shield plates and projectiles, and the gmsh -> DOLFINx step."""

@@ -1,0 +1,1 @@
+"""Particle half of the hybrid method: lattice, neighbours, kernel density, forces."""

@@ -1,0 +1,1 @@
+"""PETSc TS driver, run pipeline, benchmark and command line."""
