@@ -1,0 +1,147 @@
+"""Material records and the built-in library, with a source for every number.
+
+All values in internal units (cm, g, us, Mbar, kK). Appendix B of the report (Fahrenthold,
+NASA NCC 9-73 final report, 2000) gives the strength, failure and bulk data; the aluminium
+Hugoniot slope and Grüneisen coefficient, which Appendix B does not list, are Steinberg's
+(UCRL-MA-106439, 1996) values for 2024 aluminium.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from enum import Enum
+
+from hybrid_fx.eos import ReferenceTable, linear_table, mie_gruneisen_table
+from hybrid_fx.units import Dimension
+
+#: Reference temperature of every material's reference isentrope [kK] (room temperature).
+ROOM_TEMPERATURE = 0.298
+
+
+class EOSKind(Enum):
+    """Which reference curve a material's EOS uses."""
+
+    MIE_GRUNEISEN = "mie_gruneisen"
+    LINEAR = "linear"
+
+
+@dataclass(frozen=True)
+class Material:
+    """One material's thermomechanical data.
+
+    Attributes:
+        name: Library or scene name.
+        eos: Reference curve kind.
+        density: Reference density rho0 [g/cm3].
+        bulk_modulus: K [Mbar]; the bulk sound speed is c0 = sqrt(K/rho0).
+        shear_modulus: G [Mbar].
+        hugoniot_slope: s in Us = c0 + s up [-] (Mie-Grüneisen only).
+        gruneisen: Gamma0 [-], with Gamma rho = Gamma0 rho0.
+        specific_heat: c_v [Mbar cm3/(g kK)].
+        melt_temperature: [kK].
+        yield_initial: Y0 [Mbar].
+        yield_max: Y_max [Mbar].
+        hardening_exponent: n [-].
+        hardening_modulus: beta0 [-].
+        thermal_softening: beta2 [-] (per unit homologous temperature).
+        spall_stress: [Mbar].
+        failure_strain: effective plastic failure strain [-].
+        source: Where the numbers come from.
+    """
+
+    name: str
+    eos: EOSKind
+    density: float
+    bulk_modulus: float
+    shear_modulus: float
+    hugoniot_slope: float
+    gruneisen: float
+    specific_heat: float
+    melt_temperature: float
+    yield_initial: float
+    yield_max: float
+    hardening_exponent: float
+    hardening_modulus: float
+    thermal_softening: float
+    spall_stress: float
+    failure_strain: float
+    source: str
+
+    @property
+    def bulk_sound_speed(self) -> float:
+        """c0 = sqrt(K / rho0) [cm/us]."""
+        return math.sqrt(self.bulk_modulus / self.density)
+
+    def reference_table(self, n: int = 2001) -> ReferenceTable:
+        """Build this material's EOS reference table (see :mod:`hybrid_fx.eos`)."""
+        if self.eos is EOSKind.MIE_GRUNEISEN:
+            return mie_gruneisen_table(
+                rho0=self.density, c0=self.bulk_sound_speed, s=self.hugoniot_slope,
+                gamma0=self.gruneisen, cv=self.specific_heat, theta0=ROOM_TEMPERATURE, n=n)
+        return linear_table(
+            rho0=self.density, bulk_modulus=self.bulk_modulus, gamma0=self.gruneisen,
+            cv=self.specific_heat, theta0=ROOM_TEMPERATURE, n=n)
+
+
+#: Dimension of each numeric field, for unit-aware scene overrides.
+FIELD_DIMENSIONS: dict[str, Dimension] = {
+    "density": Dimension.DENSITY,
+    "bulk_modulus": Dimension.PRESSURE,
+    "shear_modulus": Dimension.PRESSURE,
+    "hugoniot_slope": Dimension.DIMENSIONLESS,
+    "gruneisen": Dimension.DIMENSIONLESS,
+    "specific_heat": Dimension.SPECIFIC_HEAT,
+    "melt_temperature": Dimension.TEMPERATURE,
+    "yield_initial": Dimension.PRESSURE,
+    "yield_max": Dimension.PRESSURE,
+    "hardening_exponent": Dimension.DIMENSIONLESS,
+    "hardening_modulus": Dimension.DIMENSIONLESS,
+    "thermal_softening": Dimension.DIMENSIONLESS,
+    "spall_stress": Dimension.PRESSURE,
+    "failure_strain": Dimension.DIMENSIONLESS,
+}
+#: Fields that must be strictly positive; the others must be >= 0.
+POSITIVE_FIELDS = {"density", "bulk_modulus", "specific_heat", "melt_temperature"}
+assert set(FIELD_DIMENSIONS) == {f.name for f in fields(Material)} - {"name", "eos", "source"}
+
+_APPENDIX_B = "report Appendix B"
+
+ALUMINIUM = Material(
+    name="aluminium", eos=EOSKind.MIE_GRUNEISEN,
+    density=2.7, bulk_modulus=0.7832, shear_modulus=0.271,  # Appendix B
+    hugoniot_slope=1.40, gruneisen=1.97,  # Steinberg 1996, 2024-T4 Al
+    specific_heat=0.884e-2, melt_temperature=1.22,  # Appendix B
+    yield_initial=0.0029, yield_max=0.0058, hardening_exponent=0.1, hardening_modulus=125.0,
+    thermal_softening=0.5, spall_stress=0.012, failure_strain=2.0,  # Appendix B
+    source=f"{_APPENDIX_B}; s and Gamma0 from Steinberg (1996)",
+)
+
+NEXTEL = Material(
+    name="nextel", eos=EOSKind.LINEAR,
+    density=0.82021, bulk_modulus=0.66633, shear_modulus=0.164,
+    hugoniot_slope=0.0, gruneisen=0.0,  # linear EOS: no Hugoniot slope, no thermal pressure
+    specific_heat=0.884e-2, melt_temperature=1.22,
+    yield_initial=0.008, yield_max=0.008, hardening_exponent=0.0, hardening_modulus=0.0,
+    thermal_softening=1.0, spall_stress=0.100, failure_strain=0.2,
+    source=f"{_APPENDIX_B} (Gamma0 = 0: not given there)",
+)
+
+KEVLAR = Material(
+    name="kevlar", eos=EOSKind.LINEAR,
+    density=0.741084, bulk_modulus=0.415389, shear_modulus=0.100,
+    hugoniot_slope=0.0, gruneisen=0.0,
+    specific_heat=1.420e-2, melt_temperature=0.70,
+    yield_initial=0.008, yield_max=0.008, hardening_exponent=0.0, hardening_modulus=0.0,
+    thermal_softening=1.0, spall_stress=0.100, failure_strain=0.2,
+    source=f"{_APPENDIX_B} (Gamma0 = 0: not given there)",
+)
+
+LIBRARY: dict[str, Material] = {m.name: m for m in (ALUMINIUM, NEXTEL, KEVLAR)}
+LIBRARY["aluminum"] = ALUMINIUM  # US spelling, as in the report
+
+
+def derive(base: Material, *, name: str, **overrides: float) -> Material:
+    """A copy of ``base`` with some fields replaced (values already in internal units)."""
+    return replace(base, name=name, source=f"{base.source}; overridden: {sorted(overrides)}",
+                   **overrides)
