@@ -1,0 +1,67 @@
+"""From a validated scene to one distributed DOLFINx mesh with a body index per cell."""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+
+import numpy as np
+import numpy.typing as npt
+from mpi4py import MPI
+
+from hybrid_fx.geometry.bodies import plate, sphere
+from hybrid_fx.geometry.mesh import build_mesh
+from hybrid_fx.scene import Plate, Scene, Sphere
+
+
+def sphere_cells_per_block_edge(radius: float, cell_size: float) -> int:
+    """Cells per block edge of the block-structured sphere for a target cell size.
+
+    The coarsest cells are the shell blocks' outer faces, a quarter great circle (pi r / 2)
+    split into n cells; n is chosen so that they are about ``cell_size``.
+    """
+    return max(2, round(0.5 * math.pi * radius / cell_size))
+
+
+def scene_mesh(comm: MPI.Comm, scene: Scene):
+    """Mesh every body of the scene; collective on comm.
+
+    Returns:
+        (mesh, cell_body): the DOLFINx mesh and each owned cell's body index.
+    """
+    builders = []
+    volumes: list[float | None] = []
+    h = scene.cell_size
+    for body in scene.bodies:
+        if isinstance(body, Plate):
+            cells = max(1, round(body.thickness / h))
+            builders.append(partial(plate, thickness=body.thickness, size=body.size,
+                                    center=body.center, normal=body.normal,
+                                    in_plane_x=body.in_plane_x, cells_through=cells,
+                                    lateral_cell_size=h))
+            volumes.append(None)
+        else:
+            assert isinstance(body, Sphere)
+            builders.append(partial(sphere, radius=body.radius, center=body.center,
+                                    cells_per_block_edge=sphere_cells_per_block_edge(
+                                        body.radius, h)))
+            # The faceted sphere is a few percent small: scale it to the analytic volume so
+            # that its mass is rho0 * 4/3 pi r^3.
+            volumes.append(4.0 / 3.0 * math.pi * body.radius**3)
+    mesh, tags = build_mesh(comm, builders, scale_to_volume=volumes)
+    nc = mesh.topology.index_map(mesh.topology.dim).size_local
+    cell_body: npt.NDArray[np.int32] = np.zeros(nc, dtype=np.int32)
+    order = np.argsort(tags.indices)
+    idx, val = tags.indices[order], tags.values[order]
+    owned = idx < nc
+    cell_body[idx[owned]] = val[owned] - 1
+    if not np.array_equal(np.sort(idx[owned]), np.arange(nc)):
+        raise RuntimeError("some owned cells carry no body tag")
+    return mesh, cell_body
+
+
+def analytic_volume(body: Plate | Sphere) -> float:
+    """The body's exact volume [cm3]."""
+    if isinstance(body, Plate):
+        return body.thickness * body.size[0] * body.size[1]
+    return 4.0 / 3.0 * math.pi * body.radius**3

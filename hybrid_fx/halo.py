@@ -1,0 +1,125 @@
+"""The one place where particles cross ranks: the spatial halo.
+
+Contacts are not mesh neighbours, so each rank needs copies of the other ranks' particles
+that lie within the interaction reach of its own. :meth:`SpatialHalo.build` decides, from
+the current positions, which owned particles each other rank needs:
+
+1. ranks exchange the bounding boxes of their owned particles (allgather of 6 numbers);
+2. each rank sends the ranks whose box comes within ``reach`` the keys of its occupied bins
+   (cubes of side ``reach`` on one global grid) near that rank;
+3. each rank then sends a neighbour every owned particle whose bin touches (27-neighbourhood)
+   one of that neighbour's occupied bins.
+
+So the halo is a layer about one to two bins thick along the partition boundary, not a copy
+of everything. :meth:`SpatialHalo.exchange` then moves any per-particle array along those
+lists (owned rows in, halo rows out). Both are collective on the communicator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+from mpi4py import MPI
+
+from hybrid_fx.particles.neighbours import _BITS, _cell_keys
+
+
+def _neighbour_keys(keys: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """The 27 bin keys around each key, shape (n, 27)."""
+    mask = (1 << _BITS) - 1
+    c = np.stack([(keys >> (2 * _BITS)) & mask, (keys >> _BITS) & mask, keys & mask], axis=1)
+    d = np.array([(a, b, e) for a in (-1, 0, 1) for b in (-1, 0, 1) for e in (-1, 0, 1)])
+    nc = c[:, None, :] + d[None, :, :]
+    return (nc[..., 0] << (2 * _BITS)) | (nc[..., 1] << _BITS) | nc[..., 2]
+
+
+class SpatialHalo:
+    """Copies of other ranks' particles within ``reach`` of this rank's owned particles.
+
+    Args:
+        comm: Communicator of the particle set.
+        reach: Interaction reach [cm] (kernel support plus Verlet skin).
+    """
+
+    def __init__(self, comm: MPI.Comm, *, reach: float):
+        if reach <= 0:
+            raise ValueError(f"reach must be positive, got {reach}")
+        self.comm = comm
+        self.reach = float(reach)
+        self._send: list[npt.NDArray[np.int64]] = [np.empty(0, np.int64)] * comm.size
+        self._recv_counts = np.zeros(comm.size, dtype=np.int64)
+
+    @property
+    def num_ghosts(self) -> int:
+        """Number of halo particles on this rank."""
+        return int(self._recv_counts.sum())
+
+    @property
+    def num_sent(self) -> int:
+        """Number of owned particle copies this rank sends (summed over destinations)."""
+        return int(sum(s.size for s in self._send))
+
+    def build(self, x: npt.NDArray[np.float64]) -> None:
+        """Decide the send lists from the owned positions ``x`` (n, 3); collective."""
+        comm, size, rank = self.comm, self.comm.size, self.comm.rank
+        if size == 1:
+            return
+        lo = x.min(axis=0) if len(x) else np.full(3, np.inf)
+        hi = x.max(axis=0) if len(x) else np.full(3, -np.inf)
+        boxes = np.array(comm.allgather(np.concatenate([lo, hi])))
+        r = self.reach
+        keys = np.unique(_cell_keys(np.ascontiguousarray(x), r)) if len(x) else \
+            np.empty(0, np.int64)
+        mask = (1 << _BITS) - 1
+        centres = (np.stack([(keys >> (2 * _BITS)) & mask, (keys >> _BITS) & mask,
+                             keys & mask], axis=1) - (1 << (_BITS - 1)) + 0.5) * r
+        outgoing = []
+        for q in range(size):
+            if q == rank or not np.all(np.isfinite(boxes[q])):
+                outgoing.append(np.empty(0, np.int64))
+                continue
+            near = np.all((centres >= boxes[q, :3] - 2 * r) & (centres <= boxes[q, 3:] + 2 * r),
+                          axis=1)
+            outgoing.append(keys[near])
+        incoming = self._alltoallv(outgoing)
+        pkeys = _neighbour_keys(_cell_keys(np.ascontiguousarray(x), r)) if len(x) else \
+            np.empty((0, 27), np.int64)
+        send = []
+        for q in range(size):
+            bins = np.sort(incoming[q])
+            if bins.size == 0 or pkeys.shape[0] == 0:
+                send.append(np.empty(0, np.int64))
+                continue
+            pos = np.clip(np.searchsorted(bins, pkeys), 0, bins.size - 1)
+            hit = np.any(bins[pos] == pkeys, axis=1)
+            send.append(np.flatnonzero(hit).astype(np.int64))
+        self._send = send
+        self._recv_counts = np.array(comm.alltoall([s.size for s in send]), dtype=np.int64)
+
+    def _alltoallv(self, blocks: list[np.ndarray]) -> list[np.ndarray]:
+        """Send blocks[q] to rank q; return what each rank sent here (collective)."""
+        comm = self.comm
+        counts = np.array([b.shape[0] for b in blocks], dtype=np.int64)
+        rcounts = np.array(comm.alltoall(counts.tolist()), dtype=np.int64)
+        tail = blocks[0].shape[1:] if blocks else ()
+        width = int(np.prod(tail)) if tail else 1
+        dtype = blocks[0].dtype
+        sendbuf = np.ascontiguousarray(np.concatenate(blocks)) if counts.sum() else \
+            np.empty((0, *tail), dtype)
+        recvbuf = np.empty((int(rcounts.sum()), *tail), dtype)
+        sc, rc = counts * width, rcounts * width
+        sd = np.concatenate([[0], np.cumsum(sc)[:-1]])
+        rd = np.concatenate([[0], np.cumsum(rc)[:-1]])
+        comm.Alltoallv([sendbuf, (sc, sd)], [recvbuf, (rc, rd)])
+        splits = np.cumsum(rcounts)[:-1]
+        return np.split(recvbuf, splits)
+
+    def exchange(self, owned: npt.NDArray) -> npt.NDArray:
+        """Halo rows of a per-particle array: owned rows (n, ...) in, (num_ghosts, ...) out.
+
+        Collective. Rows arrive grouped by source rank, in the order of the send lists.
+        """
+        if self.comm.size == 1:
+            return owned[:0].copy()
+        blocks = [np.ascontiguousarray(owned[s]) for s in self._send]
+        return np.concatenate(self._alltoallv(blocks))

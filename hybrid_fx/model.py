@@ -1,0 +1,255 @@
+"""The scene's active terms assembled into one right-hand side of Hamilton's equations.
+
+State per owned particle, blocked by 7: position c (3) [cm], momentum p (3) [g cm/us],
+total entropy S (1) [Mbar cm3/kK]. Rates (eq 31 and 28):
+
+    dc/dt = p / m,   dp/dt = -dU0/dc - f_visc,   dS/dt = (D - Q) / theta
+
+One evaluation (collective): Verlet check -> (rebuild halo and pairs) -> halo positions and
+velocities -> kernel density -> EOS -> halo of m P/rho^2, c, theta -> pair forces.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from mpi4py import MPI
+
+from hybrid_fx.eos import eos_arrays, stack_tables
+from hybrid_fx.halo import SpatialHalo
+from hybrid_fx.materials import Material
+from hybrid_fx.particles import kernels
+from hybrid_fx.particles.lattice import ParticleSet
+from hybrid_fx.particles.neighbours import neighbour_pairs
+
+log = logging.getLogger(__name__)
+
+#: 1/(2 alpha^3) of eq 5: equal pair stiffness of the two kernels at first contact for an
+#: interior BCC particle (nhat = 8, 2 h = rest distance): 3/(8 r0) = beta / (2 h).
+KERNEL_BETA = 3.0 / 8.0
+#: Verlet skin as a fraction of the kernel reach.
+SKIN_FRACTION = 0.25
+BLOCK = 7
+
+
+class InitialContact(ValueError):
+    """Bodies placed so close that they interact at t = 0 (a scene mistake)."""
+
+
+class NumericalBlowUp(RuntimeError):
+    """The state became non-physical; the message says which particle, what and when."""
+
+
+@dataclass(frozen=True)
+class Dissipation:
+    """Dimensionless coefficients of the numerical viscosity (eq 27) and conduction (eq 30)."""
+
+    linear: float
+    quadratic: float
+    conduction: float
+
+
+@dataclass
+class Fields:
+    """Owned particles' derived fields at the last evaluation (for output and diagnostics)."""
+
+    rho: npt.NDArray[np.float64]
+    pressure: npt.NDArray[np.float64]
+    temperature: npt.NDArray[np.float64]
+    sound_speed: npt.NDArray[np.float64]
+    internal_energy: npt.NDArray[np.float64]
+
+
+class ParticleModel:
+    """Right-hand side of the particle terms for one rank's owned particles.
+
+    Args:
+        comm: Communicator of the particle set.
+        particles: This rank's owned particles.
+        materials: Materials indexed by ``particles.material``.
+        dissipation: Viscosity and conduction coefficients.
+    """
+
+    def __init__(self, comm: MPI.Comm, particles: ParticleSet, materials: list[Material], *,
+                 dissipation: Dissipation):
+        self.comm = comm
+        self.particles = particles
+        self.dissipation = dissipation
+        self.eos_params, self.eos_tables = stack_tables([m.reference_table() for m in materials])
+        self.cv = np.array([m.specific_heat for m in materials])[particles.material]
+        reach = max(2.0 * float(particles.h.max(initial=0.0)),
+                    float(particles.ref_rest.max(initial=0.0)))
+        self.kernel_reach = comm.allreduce(reach, op=MPI.MAX)
+        self.skin = SKIN_FRACTION * self.kernel_reach
+        self.halo = SpatialHalo(comm, reach=self.kernel_reach + self.skin)
+        self._x_built: npt.NDArray[np.float64] | None = None
+        self.rebuilds = 0
+        self.evaluations = 0
+        self.max_halo = 0
+        self.dt_stable = np.inf
+        self.fields: Fields | None = None
+        self._limit_radii_at_rest()
+
+    # -- state layout ------------------------------------------------------------------
+    @property
+    def size_local(self) -> int:
+        """Number of owned particles."""
+        return self.particles.size_local
+
+    def initial_state(self, velocity: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Blocked state (n, 7) at rest entropy, with velocities (n, 3) [cm/us]."""
+        y = np.zeros((self.size_local, BLOCK))
+        y[:, :3] = self.particles.x
+        y[:, 3:6] = self.particles.mass[:, None] * velocity
+        return y
+
+    # -- neighbour bookkeeping -----------------------------------------------------------
+    def _needs_rebuild(self, x: npt.NDArray[np.float64]) -> bool:
+        if self._x_built is None:
+            return True
+        moved = float(np.max(np.sum((x - self._x_built) ** 2, axis=1), initial=0.0))
+        return bool(self.comm.allreduce(moved, op=MPI.MAX) > (0.5 * self.skin) ** 2)
+
+    def _rebuild(self, x: npt.NDArray[np.float64]) -> None:
+        ps = self.particles
+        self.halo.build(x)
+        h = self.halo
+        static = [ps.mass, ps.rho0, ps.h, ps.nhat, self.cv]
+        self._lf = np.concatenate([np.column_stack(static),
+                                   h.exchange(np.column_stack(static))])
+        ints = np.column_stack([ps.kind.astype(np.int64), ps.key, ps.material.astype(np.int64),
+                                ps.body.astype(np.int64)])
+        self._li = np.concatenate([ints, h.exchange(ints)])
+        self._lref_keys = np.concatenate([ps.ref_keys, h.exchange(ps.ref_keys)])
+        self._lref_rest = np.concatenate([ps.ref_rest, h.exchange(ps.ref_rest)])
+        self._x_built = x.copy()
+        self.rebuilds += 1
+        self.max_halo = max(self.max_halo, h.num_ghosts)
+        self._pairs_x = x
+        self._need_pairs = True
+
+    def _pairs(self, xl: npt.NDArray[np.float64]) -> None:
+        kind = np.ascontiguousarray(self._li[:, 0].astype(np.int32))
+        key = np.ascontiguousarray(self._li[:, 1])
+        self.pi, self.pj, self.r0 = neighbour_pairs(
+            xl, cutoff=self.kernel_reach + self.skin, num_owned=self.size_local, kind=kind,
+            key=key, ref_keys=self._lref_keys, ref_rest=self._lref_rest)
+        self._need_pairs = False
+
+    def _limit_radii_at_rest(self) -> None:
+        """Shrink h_p where a non-reference pair of one body sits inside the eq 5 support.
+
+        On a distorted hex (short edges, the block-structured sphere's shell) two corners of
+        one cell can be closer than 2 h_p, and eq 5 would then raise the density at rest.
+        Capping h_p at half the nearest non-reference rest distance keeps rho = rho0 exactly
+        in the reference configuration. Collective.
+        """
+        x = self.particles.x
+        self._rebuild(x)
+        xl = np.concatenate([x, self.halo.exchange(x)])
+        self._pairs(xl)
+        other = self.r0 == 0.0
+        pi, pj = self.pi[other], self.pj[other]
+        r = np.linalg.norm(xl[pi] - xl[pj], axis=1)
+        body = self._li[:, 3]
+        same = body[pi] == body[pj]
+        h = self._lf[:, 2].copy()
+        cap = 0.5 * r * (1.0 - 1e-6)
+        np.minimum.at(h, pi[same], cap[same])
+        np.minimum.at(h, pj[same], cap[same])
+        n = self.size_local
+        self.radii_capped = int(np.count_nonzero(h[:n] < self.particles.h))
+        self.particles.h = np.ascontiguousarray(h[:n])
+        self._x_built = None  # halo copies of h are stale: rebuild at the first evaluation
+        hl = self._lf[:, 2]
+        touching = (~same) & ((r < 2 * hl[pi]) | (r < 2 * hl[pj]))
+        gap = float(r[touching].min()) if touching.any() else np.inf
+        gap = self.comm.allreduce(gap, op=MPI.MIN)
+        if np.isfinite(gap):
+            raise InitialContact(
+                f"two bodies start within the contact kernel's reach (closest particles "
+                f"{gap:.4g} cm apart, reach up to {self.kernel_reach:.4g} cm): move them apart")
+
+    # -- right-hand side -----------------------------------------------------------------
+    def rates(self, t: float, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """d/dt of the blocked state (n, 7); collective on comm.
+
+        Raises:
+            NumericalBlowUp: If a position, momentum, entropy or derived field is not finite
+                (raised on every rank, from a collective check).
+        """
+        n = self.size_local
+        x = np.ascontiguousarray(y[:, :3])
+        m = self.particles.mass
+        v = y[:, 3:6] / m[:, None]
+        self._check_finite(t, y)
+        if self._needs_rebuild(x):
+            self._rebuild(x)
+        xv = np.concatenate([np.column_stack([x, v]), self.halo.exchange(np.column_stack([x, v]))])
+        xl, vl = np.ascontiguousarray(xv[:, :3]), np.ascontiguousarray(xv[:, 3:])
+        if self._need_pairs:
+            self._pairs(xl)
+        lf = self._lf
+        mass_l, rho0_l, h_l, nhat_l, cv_l = (np.ascontiguousarray(lf[:, k]) for k in range(5))
+        rho = rho0_l.copy()
+        kernels.kernel_density(self.pi, self.pj, self.r0, xl, rho0_l, h_l, nhat_l, KERNEL_BETA,
+                               rho)
+        rho_o = np.ascontiguousarray(rho[:n])
+        s = y[:, 6] / m
+        u, p, theta, c = (np.empty(n) for _ in range(4))
+        eos_arrays(self.particles.material, rho_o, s, self.eos_params, self.eos_tables,
+                   u, p, theta, c)
+        a = m * p / rho_o**2
+        act = np.column_stack([a, c, theta])
+        act = np.concatenate([act, self.halo.exchange(act)])
+        a_l, c_l, th_l = (np.ascontiguousarray(act[:, k]) for k in range(3))
+        nl = xl.shape[0]
+        force = np.zeros((nl, 3))
+        diss, heat, closing = np.zeros(nl), np.zeros(nl), np.zeros(nl)
+        d = self.dissipation
+        kernels.pair_forces(self.pi, self.pj, self.r0, xl, vl, rho0_l, h_l, nhat_l, KERNEL_BETA,
+                            a_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic, d.conduction,
+                            force, diss, heat, closing)
+        self.fields = Fields(rho_o, p, theta, c, u)
+        self.dt_stable = min(self.dt_stable, kernels.stable_step(
+            self.particles.h, self.particles.rho0, rho_o, c, closing, d.linear, d.quadratic, n))
+        self.evaluations += 1
+        out = np.empty_like(y)
+        out[:, :3] = v
+        out[:, 3:6] = force[:n]
+        out[:, 6] = (diss[:n] - heat[:n]) / theta
+        return out
+
+    def _check_finite(self, t: float, y: npt.NDArray[np.float64]) -> None:
+        bad = ~np.all(np.isfinite(y), axis=1)
+        first = int(self.particles.key[np.argmax(bad)]) if bad.any() else -1
+        worst = self.comm.allreduce(first if first >= 0 else np.iinfo(np.int64).max, op=MPI.MIN)
+        if worst != np.iinfo(np.int64).max:
+            raise NumericalBlowUp(
+                f"non-finite position, momentum or entropy of particle {worst} at t = {t:.6g} us")
+
+    def take_stable_step(self) -> float:
+        """Global stable step over the evaluations since the last call [us]; collective."""
+        dt = self.comm.allreduce(self.dt_stable, op=MPI.MIN)
+        self.dt_stable = np.inf
+        return float(dt)
+
+    # -- diagnostics ---------------------------------------------------------------------
+    def energies(self, y: npt.NDArray[np.float64]) -> tuple[float, float]:
+        """Global kinetic and internal energy [Mbar cm3] of state y; collective.
+
+        Uses the fields of the last evaluation, which must have been at this state.
+        """
+        m = self.particles.mass
+        kinetic = 0.5 * float(np.sum(np.sum(y[:, 3:6] ** 2, axis=1) / m))
+        assert self.fields is not None
+        internal = float(np.sum(m * self.fields.internal_energy))
+        return (self.comm.allreduce(kinetic, op=MPI.SUM),
+                self.comm.allreduce(internal, op=MPI.SUM))
+
+    def momentum(self, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Global linear momentum [g cm/us]; collective."""
+        return np.asarray(self.comm.allreduce(y[:, 3:6].sum(axis=0), op=MPI.SUM))

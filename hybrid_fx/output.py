@@ -1,0 +1,184 @@
+"""Output layer: XDMF/HDF5 particle series, PNG pictures, summary.json, the run log.
+
+Everything a run writes goes through here. Data are gathered to rank 0, ordered by the
+rank-independent particle key (so one-rank and two-rank files compare row by row), and
+written by rank 0 alone: PyPI's h5py has no MPI-IO. The XDMF file is rewritten after every
+frame, so what is on disk is always a complete, readable series of the frames written so far.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from mpi4py import MPI
+
+log = logging.getLogger("hybrid_fx")
+
+
+class OutputError(RuntimeError):
+    """The output folder cannot be used (exists and is not empty, not writable)."""
+
+
+def prepare_folder(comm: MPI.Comm, path: Path, *, overwrite: bool) -> Path:
+    """Create the output folder on rank 0, refusing to reuse a non-empty one; collective.
+
+    Raises:
+        OutputError: On every rank, if ``path`` exists with files and not ``overwrite``.
+    """
+    error = None
+    if comm.rank == 0:
+        try:
+            if path.exists() and any(path.iterdir()) and not overwrite:
+                raise OutputError(f"output folder {path} exists and is not empty "
+                                  "(pass --overwrite to replace its files, or --out another)")
+            path.mkdir(parents=True, exist_ok=True)
+        except (OutputError, OSError) as err:
+            error = str(err)
+    error = comm.bcast(error, root=0)
+    if error is not None:
+        raise OutputError(error)
+    return path
+
+
+def gather_sorted(comm: MPI.Comm, key: npt.NDArray[np.int64],
+                  columns: dict[str, npt.NDArray]) -> dict[str, npt.NDArray] | None:
+    """Gather per-particle arrays to rank 0, ordered by key; collective.
+
+    Returns:
+        On rank 0 the gathered arrays (and ``"key"``), elsewhere None.
+    """
+    keys = comm.gather(key, root=0)
+    gathered = {name: comm.gather(np.ascontiguousarray(a), root=0) for name, a in
+                columns.items()}
+    if comm.rank != 0:
+        return None
+    assert keys is not None
+    allkeys = np.concatenate(keys)
+    order = np.argsort(allkeys, kind="stable")
+    out = {name: np.concatenate(parts)[order] for name, parts in gathered.items()}
+    out["key"] = allkeys[order]
+    return out
+
+
+class ParticleSeries:
+    """An XDMF temporal collection of particle point clouds, data in one HDF5 file.
+
+    Args:
+        comm: Communicator of the particles.
+        folder: Output folder (must exist).
+        name: Base name of the ``.xdmf`` and ``.h5`` files.
+    """
+
+    def __init__(self, comm: MPI.Comm, folder: Path, name: str = "particles"):
+        self.comm = comm
+        self.xdmf = folder / f"{name}.xdmf"
+        self.h5 = folder / f"{name}.h5"
+        self._frames: list[tuple[float, int, dict[str, tuple[int, ...]]]] = []
+        if comm.rank == 0:
+            import h5py
+
+            with h5py.File(self.h5, "w"):
+                pass
+
+    def write(self, t: float, key: npt.NDArray[np.int64],
+              fields: dict[str, npt.NDArray]) -> None:
+        """Append one frame; ``fields`` must hold ``position`` (n, 3); collective."""
+        data = gather_sorted(self.comm, key, fields)
+        if data is None:
+            return
+        import h5py
+
+        n = data["position"].shape[0]
+        data["vertex"] = np.arange(n, dtype=np.int64).reshape(n, 1)
+        k = len(self._frames)
+        with h5py.File(self.h5, "a") as f:
+            g = f.create_group(f"step_{k}")
+            g.attrs["time_us"] = t
+            for name, arr in data.items():
+                g.create_dataset(name, data=arr)
+        shapes = {name: arr.shape for name, arr in data.items()}
+        self._frames.append((t, int(data["position"].shape[0]), shapes))
+        self._write_xdmf()
+
+    def _write_xdmf(self) -> None:
+        h5 = self.h5.name
+        lines = ['<?xml version="1.0" ?>', '<Xdmf Version="3.0">', "  <Domain>",
+                 '    <Grid Name="particles" GridType="Collection" CollectionType="Temporal">']
+        for k, (t, n, shapes) in enumerate(self._frames):
+            lines += [
+                f'      <Grid Name="step_{k}" GridType="Uniform">',
+                f'        <Time Value="{t:.17g}"/>',
+                f'        <Topology TopologyType="Polyvertex" NumberOfElements="{n}" '
+                'NodesPerElement="1">',
+                f'          <DataItem Dimensions="{n} 1" NumberType="Int" Precision="8" '
+                f'Format="HDF">{h5}:/step_{k}/vertex</DataItem>',
+                "        </Topology>",
+                '        <Geometry GeometryType="XYZ">',
+                f'          <DataItem Dimensions="{n} 3" NumberType="Float" Precision="8" '
+                f'Format="HDF">{h5}:/step_{k}/position</DataItem>',
+                "        </Geometry>",
+            ]
+            for name, shape in shapes.items():
+                if name in ("position", "vertex"):
+                    continue
+                kind = "Vector" if len(shape) == 2 else "Scalar"
+                dims = " ".join(str(d) for d in shape)
+                ntype = "Int" if name in ("key", "material", "body") else "Float"
+                lines += [
+                    f'        <Attribute Name="{name}" AttributeType="{kind}" Center="Node">',
+                    f'          <DataItem Dimensions="{dims}" NumberType="{ntype}" '
+                    f'Precision="8" Format="HDF">{h5}:/step_{k}/{name}</DataItem>',
+                    "        </Attribute>",
+                ]
+            lines.append("      </Grid>")
+        lines += ["    </Grid>", "  </Domain>", "</Xdmf>", ""]
+        tmp = self.xdmf.with_suffix(".xdmf.tmp")
+        tmp.write_text("\n".join(lines))
+        os.replace(tmp, self.xdmf)  # readers never see a half-written file
+
+
+def write_summary(comm: MPI.Comm, path: Path, summary: dict[str, Any]) -> None:
+    """Write ``summary.json`` on rank 0; collective only in that all ranks call it."""
+    if comm.rank == 0:
+        path.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+
+
+def particle_picture(path: Path, position: npt.NDArray[np.float64],
+                     scalar: npt.NDArray[np.float64], *, label: str,
+                     view_normal: tuple[float, float, float] = (0.0, 1.0, 0.0)) -> None:
+    """Render particles as points coloured by ``scalar`` to a PNG (off-screen); local.
+
+    Call on one rank with gathered data.
+    """
+    import pyvista as pv
+
+    pv.OFF_SCREEN = True
+    cloud = pv.PolyData(np.asarray(position, dtype=float))
+    cloud[label] = np.asarray(scalar, dtype=float)
+    plotter = pv.Plotter(off_screen=True, window_size=(1200, 900))
+    plotter.add_mesh(cloud, scalars=label, point_size=3.0, render_points_as_spheres=False,
+                     cmap="viridis")
+    plotter.view_vector(view_normal)
+    plotter.show_axes()
+    plotter.screenshot(str(path))
+    plotter.close()
+
+
+def configure_logging(comm: MPI.Comm, *, verbose: bool = False) -> None:
+    """Rank 0 logs at INFO; other ranks only warnings and errors, prefixed by their rank."""
+    level = logging.INFO if comm.rank == 0 else logging.WARNING
+    if verbose:
+        level = logging.DEBUG if comm.rank == 0 else logging.INFO
+    prefix = "" if comm.size == 1 else f"[rank {comm.rank}] "
+    handler = logging.StreamHandler()
+    handler.setFormatter(logging.Formatter(f"{prefix}%(message)s"))
+    root = logging.getLogger("hybrid_fx")
+    root.handlers[:] = [handler]
+    root.setLevel(level)
+    root.propagate = False

@@ -1,0 +1,143 @@
+"""Particle physics over a pair list: kernel density (eqs 1-5), forces, viscosity, conduction.
+
+All functions are local, compiled and never raise; they read plain arrays and accumulate into
+arrays sized for owned + halo particles (halo rows come out incomplete and are ignored).
+
+Density (eqs 1, 2, 4, 5 as read in DESIGN.md section 5):
+
+    rho_i = rho0_i + (1/nhat_i) sum_ref rho0_j [(r0_ij/r_ij)^3 - 1] L(r0_ij - r_ij)
+                   + sum_other rho0_j beta [1 - r_ij/(2 h_j)] L(2 h_j - r_ij),  beta = 1/(2 alpha^3)
+
+Forces are the exact gradient of U0 = sum_i m_i u_i(rho_i, s_i): with A_i = m_i P_i / rho_i^2,
+each pair contributes dU0/dr = A_i drho_i/dr + A_j drho_j/dr along the line of centres.
+
+Viscosity (eq 27) acts on approaching interacting pairs, f_i = -(C0 + C1 |v_ij|) v_ij with
+C0 = c_l m c / h and C1 = c_q m / h (pair means); its dissipation (C0 + C1|v_ij|) |v_ij|^2 >= 0
+is credited half to each particle (DESIGN.md section 5, in place of eq 29's f_i . v_i).
+Conduction (eq 30) on the same pairs: R_ij = c_k m c_v |v_ij| / h (Noh-type heat flux).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho):
+    """Add eq 4-5 kernel sums to ``rho`` (pre-filled with rho0); local."""
+    for p in range(pi.shape[0]):
+        i, j = pi[p], pj[p]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if r0[p] > 0.0:
+            if r < r0[p]:
+                q = r0[p] / r
+                w = q * q * q - 1.0
+                rho[i] += rho0[j] * w / nhat[i]
+                rho[j] += rho0[i] * w / nhat[j]
+        else:
+            if r < 2.0 * h[j]:
+                rho[i] += rho0[j] * beta * (1.0 - r / (2.0 * h[j]))
+            if r < 2.0 * h[i]:
+                rho[j] += rho0[i] * beta * (1.0 - r / (2.0 * h[i]))
+
+
+@numba.njit(cache=True)
+def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
+                visc_linear, visc_quadratic, conduction, force, dissipation, heat, closing):
+    """Conservative, viscous and conduction terms of every pair; local.
+
+    Args (arrays of owned + halo particles unless noted):
+        pi, pj, r0: Pair list and reference rest distances.
+        x, v: Positions [cm] and velocities [cm/us], (n, 3).
+        rho0, h, nhat: Reference density, radius, reference-neighbour count.
+        beta: 1/(2 alpha^3) of eq 5.
+        a: m P / rho^2 [Mbar cm3 * cm3/g].
+        mass, c, theta, cv: Mass [g], sound speed [cm/us], temperature [kK], c_v.
+        visc_linear, visc_quadratic, conduction: Dimensionless coefficients.
+        force: (n, 3) accumulates -dU0/dc plus viscous forces [g cm/us^2].
+        dissipation: (n,) accumulates viscous dissipation rate [Mbar cm3/us].
+        heat: (n,) accumulates conducted heat leaving the particle [Mbar cm3/us].
+        closing: (n,) max approach speed over interacting neighbours [cm/us].
+    """
+    for p in range(pi.shape[0]):
+        i, j = pi[p], pj[p]
+        ex = x[i, 0] - x[j, 0]
+        ey = x[i, 1] - x[j, 1]
+        ez = x[i, 2] - x[j, 2]
+        r = np.sqrt(ex * ex + ey * ey + ez * ez)
+        active = False
+        dudr = 0.0
+        if r0[p] > 0.0:
+            if r < r0[p]:
+                active = True
+                q = r0[p] / r
+                dw = -3.0 * q * q * q / r
+                dudr = (a[i] * rho0[j] / nhat[i] + a[j] * rho0[i] / nhat[j]) * dw
+        else:
+            if r < 2.0 * h[j]:
+                active = True
+                dudr += a[i] * rho0[j] * beta * (-1.0 / (2.0 * h[j]))
+            if r < 2.0 * h[i]:
+                active = True
+                dudr += a[j] * rho0[i] * beta * (-1.0 / (2.0 * h[i]))
+        if not active:
+            continue
+        ex /= r
+        ey /= r
+        ez /= r
+        fx = -dudr * ex
+        fy = -dudr * ey
+        fz = -dudr * ez
+        wx = v[i, 0] - v[j, 0]
+        wy = v[i, 1] - v[j, 1]
+        wz = v[i, 2] - v[j, 2]
+        approach = wx * ex + wy * ey + wz * ez
+        if approach < 0.0:
+            speed = np.sqrt(wx * wx + wy * wy + wz * wz)
+            if -approach > closing[i]:
+                closing[i] = -approach
+            if -approach > closing[j]:
+                closing[j] = -approach
+            mbar = 2.0 * mass[i] * mass[j] / (mass[i] + mass[j])
+            hbar = 0.5 * (h[i] + h[j])
+            cbar = 0.5 * (c[i] + c[j])
+            coef = mbar / hbar * (visc_linear * cbar + visc_quadratic * speed)
+            fx -= coef * wx
+            fy -= coef * wy
+            fz -= coef * wz
+            d = coef * speed * speed
+            dissipation[i] += 0.5 * d
+            dissipation[j] += 0.5 * d
+            if conduction > 0.0:
+                rij = conduction * mbar * 0.5 * (cv[i] + cv[j]) * speed / hbar
+                qij = rij * (theta[i] - theta[j])
+                heat[i] += qij
+                heat[j] -= qij
+        force[i, 0] += fx
+        force[i, 1] += fy
+        force[i, 2] += fz
+        force[j, 0] -= fx
+        force[j, 1] -= fy
+        force[j, 2] -= fz
+
+
+@numba.njit(cache=True)
+def stable_step(h, rho0, rho, c, closing, visc_linear, visc_quadratic, n_owned):
+    """Largest stable step over owned particles [us]: min l_i / (c_eff,i), before the CFL factor.
+
+    l_i = h_i (rho0_i/rho_i)^(1/3) is the compressed particle spacing; the effective speed adds
+    the neighbours' closing speed and the viscosity's own signal speed.
+    """
+    dt = np.inf
+    for i in range(n_owned):
+        ell = h[i] * (rho0[i] / rho[i]) ** (1.0 / 3.0)
+        ceff = c[i] * (1.0 + visc_linear) + (1.0 + visc_quadratic) * closing[i]
+        if ceff > 0.0:
+            t = ell / ceff
+            if t < dt:
+                dt = t
+    return dt

@@ -1,0 +1,121 @@
+"""Neighbour pairs in the current configuration: a sorted cell list, compiled.
+
+Pairs (i, j), i < j, closer than a cutoff, among n local particles (owned first, then halo);
+pairs of two halo particles are left out, since no owned particle needs them. Each pair is
+tagged with its reference rest distance r0 if it is a reference nearest-neighbour pair
+(centre and one of its cell's corners), and 0 otherwise.
+
+The cell list sorts particles by cell key and finds neighbour cells by binary search, so its
+memory is O(n) however far debris spreads (a dense grid over the bounding box is not).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+_BITS = 21
+_OFFSET = 1 << (_BITS - 1)
+
+
+@numba.njit(cache=True)
+def _cell_keys(x: npt.NDArray[np.float64], size: float) -> npt.NDArray[np.int64]:
+    n = x.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    hi = (1 << _BITS) - 1
+    for i in range(n):
+        k = np.int64(0)
+        for d in range(3):
+            c = np.int64(np.floor(x[i, d] / size)) + _OFFSET
+            c = min(max(c, 0), hi)
+            k = (k << _BITS) | c
+        keys[i] = k
+    return keys
+
+
+@numba.njit(cache=True)
+def _pairs(x, cutoff, n_owned, count_only, out_i, out_j):
+    n = x.shape[0]
+    keys = _cell_keys(x, cutoff)
+    order = np.argsort(keys)
+    sk = keys[order]
+    c2 = cutoff * cutoff
+    mask = (1 << _BITS) - 1
+    m = 0
+    for a in range(n):
+        i = order[a]
+        k = sk[a]
+        cx, cy, cz = (k >> (2 * _BITS)) & mask, (k >> _BITS) & mask, k & mask
+        for dx in range(-1, 2):
+            for dy in range(-1, 2):
+                for dz in range(-1, 2):
+                    nk = ((cx + dx) << (2 * _BITS)) | ((cy + dy) << _BITS) | (cz + dz)
+                    if nk < k:
+                        continue  # each pair of cells visited once, from the lower key
+                    lo = np.searchsorted(sk, nk)
+                    b = lo
+                    while b < n and sk[b] == nk:
+                        j = order[b]
+                        b += 1
+                        if nk == k and j <= i:
+                            continue
+                        if i >= n_owned and j >= n_owned:
+                            continue
+                        r2 = 0.0
+                        for d in range(3):
+                            t = x[i, d] - x[j, d]
+                            r2 += t * t
+                        if r2 < c2:
+                            if not count_only:
+                                out_i[m] = min(i, j)
+                                out_j[m] = max(i, j)
+                            m += 1
+    return m
+
+
+@numba.njit(cache=True)
+def _reference_rest(pi, pj, kind, key, ref_keys, ref_rest):
+    r0 = np.zeros(pi.shape[0])
+    for p in range(pi.shape[0]):
+        i, j = pi[p], pj[p]
+        if kind[i] == kind[j]:
+            continue
+        c, v = (i, j) if kind[i] == 1 else (j, i)
+        for k in range(8):
+            if ref_keys[c, k] == key[v]:
+                r0[p] = ref_rest[c, k]
+                break
+    return r0
+
+
+def neighbour_pairs(
+    x: npt.NDArray[np.float64], *, cutoff: float, num_owned: int,
+    kind: npt.NDArray[np.int32], key: npt.NDArray[np.int64],
+    ref_keys: npt.NDArray[np.int64], ref_rest: npt.NDArray[np.float64],
+) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int32], npt.NDArray[np.float64]]:
+    """All pairs closer than ``cutoff`` among local particles; local (no communication).
+
+    Args:
+        x: Positions (n, 3) [cm], owned particles first.
+        cutoff: Search radius [cm].
+        num_owned: Particles [0, num_owned) are owned; pairs of two others are skipped.
+        kind: CORNER (0) or CENTRE (1) per particle.
+        key: Rank-independent particle ids.
+        ref_keys: (n, 8) corner keys of centre particles.
+        ref_rest: (n, 8) rest distances of those reference pairs [cm].
+
+    Returns:
+        (i, j, r0): pair indices with i < j, and each pair's reference rest distance
+        (0 for pairs that are not reference nearest neighbours).
+    """
+    if cutoff <= 0:
+        raise ValueError(f"cutoff must be positive, got {cutoff}")
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    dummy = np.empty(0, np.int32)
+    m = _pairs(x, cutoff, num_owned, True, dummy, dummy)
+    pi, pj = np.empty(m, np.int32), np.empty(m, np.int32)
+    _pairs(x, cutoff, num_owned, False, pi, pj)
+    order = np.lexsort((pj, pi))  # deterministic order, independent of the cell sort
+    pi, pj = pi[order], pj[order]
+    return pi, pj, _reference_rest(pi, pj, kind, key, ref_keys, ref_rest)

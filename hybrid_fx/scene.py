@@ -1,0 +1,453 @@
+"""Scene files (TOML): frozen dataclasses, loading and validation.
+
+Everything a run needs is checked here, before any mesh is built or any file written, and
+without any collective call: every rank loads the scene itself and reaches the same verdict.
+A bad value raises :class:`SceneError` naming the file, the field, what was expected and
+what was given. Lengths are cm, times us, velocities cm/us unless a unit is written.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybrid_fx.materials import FIELD_DIMENSIONS, LIBRARY, POSITIVE_FIELDS, Material, derive
+from hybrid_fx.units import Dimension, UnitError, parse_quantity
+
+
+class SceneError(ValueError):
+    """A scene file value that cannot be used.
+
+    Attributes:
+        file: The scene file.
+        field: Dotted path of the field (``bodies[1].thickness``).
+        expected: What the field must be.
+        given: What the file holds.
+    """
+
+    def __init__(self, file: str, field: str, expected: str, given: object):
+        self.file, self.field, self.expected, self.given = file, field, expected, given
+        super().__init__(f"{file}: {field}: expected {expected}, given {given!r}")
+
+
+@dataclass(frozen=True)
+class Velocity:
+    """Initial velocity of a body: speed [cm/us] along a unit direction."""
+
+    speed: float
+    direction: tuple[float, float, float]
+
+    @property
+    def vector(self) -> np.ndarray:
+        """The velocity vector [cm/us]."""
+        return self.speed * np.asarray(self.direction)
+
+
+@dataclass(frozen=True)
+class Plate:
+    """A rectangular slab.
+
+    Attributes:
+        name: Body name.
+        material: Material name (a key of :attr:`Scene.materials`).
+        thickness: Along ``normal`` [cm].
+        size: Lateral extents along ``in_plane_x`` and ``normal x in_plane_x`` [cm].
+        center: Centre [cm].
+        normal: Unit normal.
+        in_plane_x: Unit in-plane axis, perpendicular to ``normal``.
+        velocity: Initial velocity.
+    """
+
+    name: str
+    material: str
+    thickness: float
+    size: tuple[float, float]
+    center: tuple[float, float, float]
+    normal: tuple[float, float, float]
+    in_plane_x: tuple[float, float, float]
+    velocity: Velocity
+
+    def half_extents(self) -> tuple[np.ndarray, np.ndarray]:
+        """Oriented-box axes (3x3, rows) and half lengths along them [cm]."""
+        n, x = np.asarray(self.normal), np.asarray(self.in_plane_x)
+        axes = np.vstack([x, np.cross(n, x), n])
+        return axes, np.array([self.size[0] / 2, self.size[1] / 2, self.thickness / 2])
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """A solid sphere.
+
+    Attributes:
+        name: Body name.
+        material: Material name.
+        radius: [cm].
+        center: [cm].
+        velocity: Initial velocity.
+    """
+
+    name: str
+    material: str
+    radius: float
+    center: tuple[float, float, float]
+    velocity: Velocity
+
+
+Body = Plate | Sphere
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Integrator and dissipation settings.
+
+    Attributes:
+        cfl: Courant number of the adaptive step (dimensionless, 0 < cfl <= 1).
+        scheme: PETSc TS Runge-Kutta type (``-ts_rk_type``), e.g. "2a", "3bs", "4".
+        viscosity_linear: Linear numerical viscosity coefficient (eq 27, C0 term) [-].
+        viscosity_quadratic: Quadratic numerical viscosity coefficient (C1 term) [-].
+        conduction: Numerical conduction coefficient (eq 30) [-].
+        max_steps: Upper bound on steps; the run stops with an error when reached.
+    """
+
+    cfl: float = 0.3
+    scheme: str = "2a"
+    viscosity_linear: float = 0.5
+    viscosity_quadratic: float = 1.0
+    conduction: float = 0.1
+    max_steps: int = 1_000_000
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene.
+
+    Attributes:
+        file: The file it came from.
+        name: Scene name (output folder default).
+        end_time: Simulated time [us].
+        output_interval: Time between XDMF frames [us].
+        cell_size: Target hex edge length [cm].
+        bodies: The bodies, in file order.
+        materials: Materials used by the bodies, by name.
+        numerics: Integrator settings.
+    """
+
+    file: str
+    name: str
+    end_time: float
+    output_interval: float
+    cell_size: float
+    bodies: tuple[Body, ...]
+    materials: dict[str, Material] = field(hash=False)
+    numerics: Numerics = Numerics()
+
+
+_TOP_KEYS = {"scene", "output", "resolution", "numerics", "materials", "bodies"}
+_PLATE_KEYS = {"name", "type", "material", "thickness", "size", "center", "normal",
+               "in_plane_x", "velocity"}
+_SPHERE_KEYS = {"name", "type", "material", "diameter", "mass", "center", "velocity"}
+
+
+class _Reader:
+    """Typed access to a TOML mapping that records the field path for error messages."""
+
+    def __init__(self, file: str):
+        self.file = file
+
+    def fail(self, path: str, expected: str, given: object) -> SceneError:
+        return SceneError(self.file, path, expected, given)
+
+    def table(self, data: Any, path: str, allowed: set[str], required: set[str]) -> dict:
+        if not isinstance(data, dict):
+            raise self.fail(path, "a table", data)
+        for key in data:
+            if key not in allowed:
+                raise self.fail(f"{path}.{key}" if path else key,
+                                f"one of the known keys {sorted(allowed)}", key)
+        for key in sorted(required):
+            if key not in data:
+                raise self.fail(f"{path}.{key}" if path else key, "this key (missing)", None)
+        return data
+
+    def quantity(self, value: Any, path: str, dim: Dimension, *, positive: bool = True,
+                 nonnegative: bool = False) -> float:
+        try:
+            x = parse_quantity(value, dim)
+        except UnitError as err:
+            raise self.fail(path, str(err), value) from None
+        if not math.isfinite(x):
+            raise self.fail(path, "a finite value", value)
+        if positive and not nonnegative and x <= 0:
+            raise self.fail(path, f"a positive {dim.name.lower()}", value)
+        if nonnegative and x < 0:
+            raise self.fail(path, f"a non-negative {dim.name.lower()}", value)
+        return x
+
+    def vector(self, value: Any, path: str, dim: Dimension, *, unit: bool = False
+               ) -> tuple[float, float, float]:
+        if not isinstance(value, list) or len(value) != 3:
+            raise self.fail(path, "a list of 3 values", value)
+        v = [self.quantity(c, f"{path}[{k}]", dim, positive=False) for k, c in enumerate(value)]
+        if unit:
+            norm = math.sqrt(sum(c * c for c in v))
+            if norm == 0:
+                raise self.fail(path, "a non-zero direction", value)
+            v = [c / norm for c in v]
+        return (v[0], v[1], v[2])
+
+    def string(self, value: Any, path: str) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.fail(path, "a non-empty string", value)
+        return value
+
+    def number(self, value: Any, path: str, lo: float, hi: float, *, integer: bool = False
+               ) -> float:
+        ok_type = isinstance(value, int) if integer else isinstance(value, int | float)
+        if isinstance(value, bool) or not ok_type or not (lo <= value <= hi):
+            kind = "an integer" if integer else "a number"
+            raise self.fail(path, f"{kind} in [{lo}, {hi}]", value)
+        return value
+
+
+def _materials(r: _Reader, data: Any) -> dict[str, Material]:
+    out = dict(LIBRARY)
+    if data is None:
+        return out
+    r.table(data, "materials", set(data) if isinstance(data, dict) else set(), set())
+    for name, spec in data.items():
+        path = f"materials.{name}"
+        r.table(spec, path, {"base", *FIELD_DIMENSIONS}, {"base"})
+        base = r.string(spec["base"], f"{path}.base")
+        if base not in LIBRARY:
+            raise r.fail(f"{path}.base", f"a library material {sorted(LIBRARY)}", base)
+        overrides = {}
+        for key, value in spec.items():
+            if key == "base":
+                continue
+            overrides[key] = r.quantity(value, f"{path}.{key}", FIELD_DIMENSIONS[key],
+                                        positive=key in POSITIVE_FIELDS, nonnegative=
+                                        key not in POSITIVE_FIELDS)
+        out[name] = derive(LIBRARY[base], name=name, **overrides)
+    return out
+
+
+def _velocity(r: _Reader, data: Any, path: str, target: Plate | None) -> Velocity:
+    if data is None:
+        return Velocity(0.0, (0.0, 0.0, 1.0))
+    r.table(data, path, {"speed", "direction", "obliquity"}, {"speed"})
+    speed = r.quantity(data["speed"], f"{path}.speed", Dimension.VELOCITY, nonnegative=True)
+    if ("direction" in data) == ("obliquity" in data):
+        raise r.fail(path, "exactly one of 'direction' or 'obliquity'", sorted(data))
+    if "direction" in data:
+        return Velocity(speed, r.vector(data["direction"], f"{path}.direction",
+                                        Dimension.DIMENSIONLESS, unit=True))
+    if target is None:
+        raise r.fail(f"{path}.obliquity", "a plate earlier in the file to measure it from",
+                     data["obliquity"])
+    angle = r.quantity(data["obliquity"], f"{path}.obliquity", Dimension.ANGLE,
+                       nonnegative=True)
+    if angle >= math.pi / 2:
+        raise r.fail(f"{path}.obliquity", "an angle below 90 deg", data["obliquity"])
+    # Obliquity is measured from the target's normal; the shot travels against the normal
+    # and tilts towards the plate's in-plane x axis.
+    d = (-math.cos(angle) * np.asarray(target.normal)
+         + math.sin(angle) * np.asarray(target.in_plane_x))
+    return Velocity(speed, (float(d[0]), float(d[1]), float(d[2])))
+
+
+def _perpendicular(n: tuple[float, float, float]) -> tuple[float, float, float]:
+    """A deterministic unit vector perpendicular to ``n``."""
+    a = np.eye(3)[int(np.argmin(np.abs(n)))]
+    x = a - np.dot(a, n) * np.asarray(n)
+    x /= np.linalg.norm(x)
+    return (float(x[0]), float(x[1]), float(x[2]))
+
+
+def _body(r: _Reader, data: Any, k: int, materials: dict[str, Material],
+          target: Plate | None) -> Body:
+    path = f"bodies[{k}]"
+    if not isinstance(data, dict):
+        raise r.fail(path, "a table", data)
+    kind = data.get("type")
+    if kind not in ("plate", "sphere"):
+        raise r.fail(f"{path}.type", "'plate' or 'sphere'", kind)
+    name = r.string(data.get("name", f"body{k}"), f"{path}.name")
+    if kind == "plate":
+        d = r.table(data, path, _PLATE_KEYS, {"type", "material", "thickness", "size",
+                                              "center"})
+    else:
+        d = r.table(data, path, _SPHERE_KEYS, {"type", "material", "center"})
+    mat = r.string(d["material"], f"{path}.material")
+    if mat not in materials:
+        raise r.fail(f"{path}.material", f"a material in {sorted(materials)}", mat)
+    center = r.vector(d["center"], f"{path}.center", Dimension.LENGTH)
+    if kind == "plate":
+        thickness = r.quantity(d["thickness"], f"{path}.thickness", Dimension.LENGTH)
+        size = d["size"]
+        if not isinstance(size, list) or len(size) != 2:
+            raise r.fail(f"{path}.size", "a list of 2 lengths", size)
+        sx, sy = (r.quantity(s, f"{path}.size[{j}]", Dimension.LENGTH) for j, s in
+                  enumerate(size))
+        normal = r.vector(d.get("normal", [0, 0, 1]), f"{path}.normal",
+                          Dimension.DIMENSIONLESS, unit=True)
+        if "in_plane_x" in d:
+            x = np.asarray(r.vector(d["in_plane_x"], f"{path}.in_plane_x",
+                                    Dimension.DIMENSIONLESS, unit=True))
+            x = x - np.dot(x, normal) * np.asarray(normal)
+            if np.linalg.norm(x) < 1e-8:
+                raise r.fail(f"{path}.in_plane_x", "a direction not parallel to normal",
+                             d["in_plane_x"])
+            x /= np.linalg.norm(x)
+            in_plane = (float(x[0]), float(x[1]), float(x[2]))
+        else:
+            in_plane = _perpendicular(normal)
+        plate = Plate(name, mat, thickness, (sx, sy), center, normal, in_plane,
+                      Velocity(0.0, (0.0, 0.0, 1.0)))
+        vel = _velocity(r, d.get("velocity"), f"{path}.velocity", target or plate)
+        return Plate(name, mat, thickness, (sx, sy), center, normal, in_plane, vel)
+    if ("diameter" in d) == ("mass" in d):
+        raise r.fail(path, "exactly one of 'diameter' or 'mass'", sorted(d))
+    if "diameter" in d:
+        radius = r.quantity(d["diameter"], f"{path}.diameter", Dimension.LENGTH) / 2
+    else:
+        mass = r.quantity(d["mass"], f"{path}.mass", Dimension.MASS)
+        radius = (3 * mass / (4 * math.pi * materials[mat].density)) ** (1 / 3)
+    vel = _velocity(r, d.get("velocity"), f"{path}.velocity", target)
+    return Sphere(name, mat, radius, center, vel)
+
+
+def _obb_overlap(a: Plate, b: Plate) -> bool:
+    """Separating-axis test of two oriented boxes (touching counts as overlap)."""
+    ax, ah = a.half_extents()
+    bx, bh = b.half_extents()
+    t = np.asarray(b.center) - np.asarray(a.center)
+    axes = [*ax, *bx] + [np.cross(u, v) for u in ax for v in bx]
+    for axis in axes:
+        n = np.linalg.norm(axis)
+        if n < 1e-12:
+            continue
+        axis = axis / n
+        ra = np.sum(ah * np.abs(ax @ axis))
+        rb = np.sum(bh * np.abs(bx @ axis))
+        if abs(np.dot(t, axis)) > ra + rb:
+            return False
+    return True
+
+
+def _sphere_plate_overlap(s: Sphere, p: Plate) -> bool:
+    axes, half = p.half_extents()
+    local = axes @ (np.asarray(s.center) - np.asarray(p.center))
+    closest = np.clip(local, -half, half)
+    return bool(np.linalg.norm(local - closest) <= s.radius)
+
+
+def bodies_overlap(a: Body, b: Body) -> bool:
+    """Whether two bodies' volumes intersect or touch (local)."""
+    if isinstance(a, Sphere) and isinstance(b, Sphere):
+        gap = np.linalg.norm(np.subtract(a.center, b.center))
+        return bool(gap <= a.radius + b.radius)
+    if isinstance(a, Plate) and isinstance(b, Plate):
+        return _obb_overlap(a, b)
+    s, p = (a, b) if isinstance(a, Sphere) else (b, a)
+    assert isinstance(s, Sphere) and isinstance(p, Plate)
+    return _sphere_plate_overlap(s, p)
+
+
+def _numerics(r: _Reader, data: Any) -> Numerics:
+    if data is None:
+        return Numerics()
+    keys = set(Numerics.__dataclass_fields__)
+    r.table(data, "numerics", keys, set())
+    base = Numerics()
+    vals: dict[str, Any] = {}
+    for key, value in data.items():
+        path = f"numerics.{key}"
+        if key == "scheme":
+            vals[key] = r.string(value, path)
+        elif key == "cfl":
+            vals[key] = float(r.number(value, path, 1e-6, 1.0))
+        elif key == "max_steps":
+            vals[key] = int(r.number(value, path, 1, 10**12, integer=True))
+        else:
+            vals[key] = float(r.number(value, path, 0.0, 100.0))
+    return Numerics(**{**base.__dict__, **vals})
+
+
+def parse_scene(data: dict, file: str = "<scene>") -> Scene:
+    """Validate a scene mapping (already read from TOML); local, no collectives.
+
+    Args:
+        data: The TOML document as a mapping.
+        file: File name for error messages.
+
+    Returns:
+        The validated scene.
+
+    Raises:
+        SceneError: On any unknown, missing, mistyped or non-physical value.
+    """
+    r = _Reader(file)
+    r.table(data, "", _TOP_KEYS, {"scene", "bodies", "resolution"})
+    top = r.table(data["scene"], "scene", {"name", "end_time"}, {"end_time"})
+    name = r.string(top.get("name", Path(file).stem), "scene.name")
+    end_time = r.quantity(top["end_time"], "scene.end_time", Dimension.TIME)
+    out = r.table(data.get("output", {}), "output", {"interval"}, set())
+    interval = (r.quantity(out["interval"], "output.interval", Dimension.TIME)
+                if "interval" in out else end_time / 10)
+    materials = _materials(r, data.get("materials"))
+    if not isinstance(data["bodies"], list) or not data["bodies"]:
+        raise r.fail("bodies", "a non-empty array of tables ([[bodies]])", data["bodies"])
+    bodies: list[Body] = []
+    target: Plate | None = None
+    for k, spec in enumerate(data["bodies"]):
+        body = _body(r, spec, k, materials, target)
+        if target is None and isinstance(body, Plate):
+            target = body
+        bodies.append(body)
+    names = [b.name for b in bodies]
+    for k, n in enumerate(names):
+        if n in names[:k]:
+            raise r.fail(f"bodies[{k}].name", "a name not used by another body", n)
+    for i in range(len(bodies)):
+        for j in range(i):
+            if bodies_overlap(bodies[i], bodies[j]):
+                raise r.fail(f"bodies[{i}]", f"a body that does not overlap bodies[{j}] "
+                             f"('{bodies[j].name}')", bodies[i].name)
+    res = r.table(data["resolution"], "resolution", {"cells_through_thinnest", "cell_size"},
+                  set())
+    if len(res) != 1:
+        raise r.fail("resolution", "exactly one of 'cells_through_thinnest' or 'cell_size'",
+                     sorted(res))
+    thinnest = min(b.thickness if isinstance(b, Plate) else 2 * b.radius for b in bodies)
+    if "cell_size" in res:
+        cell_size = r.quantity(res["cell_size"], "resolution.cell_size", Dimension.LENGTH)
+    else:
+        n = r.number(res["cells_through_thinnest"], "resolution.cells_through_thinnest",
+                     1, 1000, integer=True)
+        cell_size = thinnest / n
+    used = {b.material for b in bodies}
+    return Scene(file=file, name=name, end_time=end_time, output_interval=interval,
+                 cell_size=cell_size, bodies=tuple(bodies),
+                 materials={k: v for k, v in materials.items() if k in used},
+                 numerics=_numerics(r, data.get("numerics")))
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene file; local, no collectives.
+
+    Raises:
+        SceneError: If the file is missing, not TOML, or holds a bad value.
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SceneError(str(path), "<file>", "an existing scene file", str(path)) from None
+    except tomllib.TOMLDecodeError as err:
+        raise SceneError(str(path), "<file>", "valid TOML", str(err)) from None
+    return parse_scene(data, str(path))

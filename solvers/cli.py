@@ -1,0 +1,123 @@
+"""Command line: ``hybrid-fx run SCENE.toml``, ``hybrid-fx bench``.
+
+User mistakes (bad scene, existing output folder) print one clear line and exit with 2, with
+no traceback; a numerical blow-up exits with 3 after writing what it could.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import shlex
+import sys
+from pathlib import Path
+
+EXIT_USER_ERROR = 2
+EXIT_DIVERGED = 3
+
+log = logging.getLogger("hybrid_fx")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hybrid-fx", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a scene file")
+    r.add_argument("scene", type=Path, help="scene file (TOML)")
+    r.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: out/<scene name>, numbered if taken)")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace the files of an existing --out folder")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.add_argument("--petsc", default="", metavar="OPTS",
+                   help="PETSc options for the TS, e.g. '-ts_rk_type 4' (prefix hfx_ is added)")
+    b = sub.add_parser("bench", help="measure particle-steps per second")
+    b.add_argument("--particles", type=int, default=100_000, help="lattice size (default 1e5)")
+    b.add_argument("--steps", type=int, default=20, help="timed steps (default 20)")
+    b.add_argument("--ranks", default="1,2", help="rank counts to measure (default 1,2)")
+    b.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    b.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    return p
+
+
+def _petsc_options(text: str) -> dict[str, str]:
+    words = shlex.split(text)
+    opts: dict[str, str] = {}
+    k = 0
+    while k < len(words):
+        name = words[k]
+        if not name.startswith("-"):
+            raise ValueError(f"--petsc: expected an option starting with '-', given {name!r}")
+        value = ""
+        if k + 1 < len(words) and not words[k + 1].startswith("-"):
+            value = words[k + 1]
+            k += 1
+        opts[name.lstrip("-")] = value
+        k += 1
+    return opts
+
+
+def _default_out(scene_name: str) -> Path:
+    base = Path("out") / scene_name
+    path, k = base, 1
+    while path.exists() and any(path.iterdir()):
+        k += 1
+        path = base.with_name(f"{base.name}-{k}")
+    return path
+
+
+def _run(args: argparse.Namespace) -> int:
+    from mpi4py import MPI
+
+    from hybrid_fx.model import InitialContact, NumericalBlowUp
+    from hybrid_fx.output import OutputError, configure_logging
+    from hybrid_fx.scene import SceneError, load_scene
+
+    comm = MPI.COMM_WORLD
+    configure_logging(comm)
+    try:
+        # Every rank validates the scene itself: no collective before the input is known good.
+        scene = load_scene(args.scene)
+        petsc = _petsc_options(args.petsc)
+    except (SceneError, ValueError) as err:
+        if comm.rank == 0:
+            print(f"hybrid-fx: error: {err}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    out = args.out
+    if out is None:
+        out = comm.bcast(_default_out(scene.name) if comm.rank == 0 else None, root=0)
+    from hybrid_fx.solvers.run import run
+
+    try:
+        run(comm, scene, out, overwrite=args.overwrite, progress=not args.no_progress,
+            petsc_options=petsc)
+    except (OutputError, InitialContact) as err:
+        if comm.rank == 0:
+            print(f"hybrid-fx: error: {err}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except NumericalBlowUp:
+        return EXIT_DIVERGED
+    if comm.rank == 0:
+        log.info("output in %s", out)
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from hybrid_fx.solvers import bench
+
+    if args.worker:
+        return bench.worker(particles=args.particles, steps=args.steps)
+    results = bench.measure(particles=args.particles, steps=args.steps,
+                            ranks=[int(r) for r in args.ranks.split(",")])
+    print(json.dumps(results, indent=2) if args.json else bench.table(results))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``hybrid-fx`` command."""
+    args = _parser().parse_args(argv)
+    return {"run": _run, "bench": _bench}[args.command](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

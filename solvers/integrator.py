@@ -1,0 +1,124 @@
+"""Explicit time integration with PETSc TS, the step recomputed every step from the CFL bound.
+
+The Runge-Kutta scheme is PETSc's (``TSRK``; ``-hfx_ts_rk_type`` or the scene's
+``numerics.scheme`` choose it). PETSc's error-based step adaptivity is switched off
+(``-hfx_ts_adapt_type none``): the step is the stability bound of the last step's stages times
+the Courant number, set before each step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+from mpi4py import MPI
+
+from hybrid_fx.model import BLOCK, NumericalBlowUp, ParticleModel
+
+PREFIX = "hfx_"
+
+
+class Integrator:
+    """Advance a :class:`ParticleModel` with PETSc TS; collective on ``comm``.
+
+    Args:
+        comm: The model's communicator.
+        model: The right-hand side.
+        y0: Initial blocked state (n, 7).
+        scheme: PETSc TS RK type ("2a", "3bs", "4", ...).
+        cfl: Courant number applied to the model's stable step.
+        petsc_options: Extra PETSc options (without the prefix), applied before setFromOptions.
+    """
+
+    def __init__(self, comm: MPI.Comm, model: ParticleModel, y0: npt.NDArray[np.float64], *,
+                 scheme: str, cfl: float, petsc_options: dict[str, str] | None = None):
+        from petsc4py import PETSc
+
+        from dolfinx.la.petsc import create_vector
+
+        self.comm = comm
+        self.model = model
+        self.cfl = cfl
+        self._error: BaseException | None = None
+        self.x = create_vector([(model.particles.index_map, BLOCK)])
+        self.x.getArray()[:] = y0.ravel()
+        opts = PETSc.Options()
+        opts[f"{PREFIX}ts_adapt_type"] = "none"
+        for k, v in (petsc_options or {}).items():
+            opts[f"{PREFIX}{k}"] = v
+        ts = PETSc.TS().create(comm)
+        ts.setOptionsPrefix(PREFIX)
+        ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
+        ts.setType(PETSc.TS.Type.RK)
+        ts.setRKType(scheme)
+        ts.setRHSFunction(self._rhs, self.x.duplicate())
+        ts.setMaxTime(1e300)
+        ts.setMaxSteps(2**31 - 1)
+        ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
+        ts.setTime(0.0)
+        ts.setTimeStep(1.0)
+        ts.setFromOptions()
+        ts.setSolution(self.x)
+        ts.setUp()
+        self.ts = ts
+        self.scheme = ts.getRKType()
+
+    def _rhs(self, ts, t: float, x, f) -> None:
+        try:
+            y = x.getArray(readonly=True).reshape(-1, BLOCK)
+            f.getArray()[:] = self.model.rates(t, y).ravel()
+        except BaseException as err:  # keep the real error; PETSc only reports a code
+            self._error = err
+            raise
+
+    @property
+    def time(self) -> float:
+        """Current simulated time [us]."""
+        return float(self.ts.getTime())
+
+    @property
+    def steps(self) -> int:
+        """Steps taken."""
+        return int(self.ts.getStepNumber())
+
+    def state(self) -> npt.NDArray[np.float64]:
+        """Current blocked state (n, 7), a copy."""
+        return self.x.getArray(readonly=True).reshape(-1, BLOCK).copy()
+
+    def evaluate(self) -> npt.NDArray[np.float64]:
+        """Evaluate the model at the current state (refreshes its fields); collective."""
+        return self.model.rates(self.time, self.state())
+
+    def step(self, *, max_dt: float = np.inf) -> float:
+        """Take one step of the CFL size (at most ``max_dt``); returns the step; collective.
+
+        Raises:
+            NumericalBlowUp: With the model's diagnosis if the state went non-finite.
+        """
+        from petsc4py import PETSc
+
+        dt = self.cfl * self.model.take_stable_step()
+        if not np.isfinite(dt) or dt <= 0.0:
+            self.evaluate()
+            dt = self.cfl * self.model.take_stable_step()
+        if not np.isfinite(dt) or dt <= 0.0:
+            raise NumericalBlowUp(f"no finite stable time step at t = {self.time:.6g} us")
+        dt = min(dt, max_dt)
+        self.ts.setTimeStep(dt)
+        try:
+            self.ts.step()
+        except PETSc.Error:
+            err, self._error = self._error, None
+            if err is not None:
+                raise err from None
+            raise
+        return dt
+
+    def run_until(self, t_end: float, *, on_step: Callable[[float], None] | None = None
+                  ) -> None:
+        """Step until ``t_end`` [us], the last step shortened to land on it; collective."""
+        while self.time < t_end * (1.0 - 1e-12):
+            dt = self.step(max_dt=t_end - self.time)
+            if on_step is not None:
+                on_step(dt)

@@ -1,0 +1,215 @@
+"""The run pipeline: scene -> mesh -> particles -> model -> PETSc TS -> output."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mpi4py import MPI
+
+from hybrid_fx import output
+from hybrid_fx.model import Dissipation, NumericalBlowUp, ParticleModel
+from hybrid_fx.particles.lattice import build_particles
+from hybrid_fx.scene import Scene
+from hybrid_fx.solvers.integrator import Integrator
+
+log = logging.getLogger("hybrid_fx")
+
+
+@dataclass
+class Simulation:
+    """A scene set up for time stepping on one rank (collective objects inside)."""
+
+    scene: Scene
+    model: ParticleModel
+    integrator: Integrator
+    material_names: list[str]
+    setup_s: float
+
+    def active_terms(self) -> list[str]:
+        """The physics terms this scene evaluates, for the log and the summary."""
+        mats = self.scene.materials
+        eos = sorted({f"{mats[n].eos.value} EOS ({n})" for n in self.material_names})
+        terms = ["kernel density eqs 1-5 (reference eq 4 + contact eq 5)",
+                 "particle pressure forces dU0/dc", *eos]
+        d = self.model.dissipation
+        if d.linear > 0 or d.quadratic > 0:
+            terms.append("numerical viscosity eq 27 (approaching pairs)")
+        if d.conduction > 0:
+            terms.append("numerical conduction eq 30")
+        # Element strength, tension, plasticity and damage belong to the element half of the
+        # method; no element term is built for this scene.
+        return terms
+
+
+def set_up(comm: MPI.Comm, scene: Scene, *, petsc_options: dict[str, str] | None = None
+           ) -> Simulation:
+    """Mesh the scene, place particles, build the model and the integrator; collective."""
+    from hybrid_fx.geometry.scene_mesh import scene_mesh
+
+    t0 = time.perf_counter()
+    mesh, cell_body = scene_mesh(comm, scene)
+    names = list(scene.materials)
+    body_material = np.array([names.index(b.material) for b in scene.bodies], dtype=np.int32)
+    density = np.array([scene.materials[n].density for n in names])
+    particles = build_particles(comm, mesh, cell_body, body_material=body_material,
+                                material_density=density)
+    num = scene.numerics
+    model = ParticleModel(comm, particles, [scene.materials[n] for n in names],
+                          dissipation=Dissipation(num.viscosity_linear,
+                                                  num.viscosity_quadratic, num.conduction))
+    velocities = np.array([b.velocity.vector for b in scene.bodies])[particles.body]
+    y0 = model.initial_state(velocities)
+    integ = Integrator(comm, model, y0, scheme=num.scheme, cfl=num.cfl,
+                       petsc_options=petsc_options)
+    return Simulation(scene, model, integ, names, time.perf_counter() - t0)
+
+
+def frame_fields(sim: Simulation, y: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-particle output columns at state y (the model must have been evaluated at y)."""
+    ps = sim.model.particles
+    f = sim.model.fields
+    assert f is not None
+    return {
+        "position": y[:, :3], "velocity": y[:, 3:6] / ps.mass[:, None], "density": f.rho,
+        "pressure": f.pressure, "temperature": f.temperature, "material": ps.material,
+        "body": ps.body, "mass": ps.mass,
+    }
+
+
+def _totals(sim: Simulation, y: np.ndarray) -> dict[str, Any]:
+    kinetic, internal = sim.model.energies(y)
+    comm = sim.model.comm
+    mass = comm.allreduce(float(sim.model.particles.mass.sum()), op=MPI.SUM)
+    scale = comm.allreduce(float(np.linalg.norm(y[:, 3:6], axis=1).sum()), op=MPI.SUM)
+    return {"kinetic": kinetic, "internal": internal, "total": kinetic + internal,
+            "momentum": sim.model.momentum(y), "momentum_scale": scale, "mass": mass}
+
+
+def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
+        progress: bool = True, petsc_options: dict[str, str] | None = None) -> dict[str, Any]:
+    """Run a scene to its end time, writing XDMF/HDF5, PNG and summary.json; collective.
+
+    Returns:
+        The summary (on every rank).
+
+    Raises:
+        OutputError: If ``out`` exists and is not empty (before anything is computed).
+        NumericalBlowUp: After writing the last good frame and the summary.
+    """
+    wall0 = time.perf_counter()
+    output.prepare_folder(comm, out, overwrite=overwrite)
+    sim = set_up(comm, scene, petsc_options=petsc_options)
+    model, integ = sim.model, sim.integrator
+    n_global = comm.allreduce(model.size_local, op=MPI.SUM)
+    log.info("scene %s: %d particles on %d rank(s), %d material(s)", scene.name, n_global,
+             comm.size, len(sim.material_names))
+    log.info("active terms: %s", "; ".join(sim.active_terms()))
+    log.info("time integration: PETSc TS RK '%s', CFL %.3g, to %.4g us", integ.scheme,
+             integ.cfl, scene.end_time)
+    series = output.ParticleSeries(comm, out)
+    y = integ.state()
+    integ.evaluate()
+    start = _totals(sim, y)
+    series.write(0.0, model.particles.key, frame_fields(sim, y))
+    next_frame = scene.output_interval
+    bar = _progress(comm, scene.end_time, enabled=progress)
+    status, diagnosis = "completed", None
+    solve0 = time.perf_counter()
+    try:
+        while integ.time < scene.end_time * (1 - 1e-12):
+            if integ.steps >= scene.numerics.max_steps:
+                raise NumericalBlowUp(f"reached numerics.max_steps = "
+                                      f"{scene.numerics.max_steps} at t = {integ.time:.6g} us")
+            target = min(next_frame, scene.end_time)
+            dt = integ.step(max_dt=target - integ.time)
+            if bar is not None:
+                bar.update(dt)
+            if integ.time >= target * (1 - 1e-12):
+                y = integ.state()
+                integ.evaluate()
+                series.write(integ.time, model.particles.key, frame_fields(sim, y))
+                next_frame += scene.output_interval
+    except NumericalBlowUp as err:
+        status, diagnosis = "diverged", str(err)
+        log.error("run stopped: %s; the output keeps the last good frame", err)
+    solve_s = time.perf_counter() - solve0
+    if bar is not None:
+        bar.close()
+    y = integ.state()
+    if status == "completed":
+        integ.evaluate()
+    end = _totals(sim, y) if status == "completed" else start
+    summary = _summary(sim, start, end, n_global=n_global, solve_s=solve_s,
+                       wall_s=time.perf_counter() - wall0, status=status, diagnosis=diagnosis)
+    if status == "completed":
+        _picture(comm, out, model.particles.key, frame_fields(sim, y))
+    output.write_summary(comm, out / "summary.json", summary)
+    log.info("done: %d steps, %.4g us in %.1f s; energy error %.3e, momentum error %.3e",
+             summary["steps"], summary["sim_time_us"], summary["wall_s"],
+             summary["energy_rel_error"], summary["momentum_rel_error"])
+    if diagnosis is not None:
+        raise NumericalBlowUp(diagnosis)
+    return summary
+
+
+def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int, solve_s: float,
+             wall_s: float, status: str, diagnosis: str | None) -> dict[str, Any]:
+    from hybrid_fx.geometry.scene_mesh import analytic_volume
+
+    comm, model, integ = sim.model.comm, sim.model, sim.integrator
+    steps = integ.steps
+    geometric_mass = sum(analytic_volume(b) * sim.scene.materials[b.material].density
+                         for b in sim.scene.bodies)
+    return {
+        "status": status,
+        "diagnosis": diagnosis,
+        "scene": sim.scene.name,
+        "particles": n_global,
+        "ranks": comm.size,
+        "steps": steps,
+        "sim_time_us": integ.time,
+        "wall_s": wall_s,
+        "setup_s": sim.setup_s,
+        "solve_s": solve_s,
+        "particle_steps_per_s": n_global * steps / solve_s if solve_s > 0 else 0.0,
+        "energy_initial": start["total"],
+        "energy_final": end["total"],
+        "energy_rel_error": abs(end["total"] - start["total"]) / abs(start["total"]),
+        "kinetic_final": end["kinetic"],
+        "internal_final": end["internal"],
+        "momentum_rel_error": float(np.linalg.norm(end["momentum"] - start["momentum"])
+                                    / start["momentum_scale"]) if start["momentum_scale"]
+        else 0.0,
+        "mass_rel_error": abs(end["mass"] - start["mass"]) / start["mass"],
+        "mass_vs_geometry_rel_error": (start["mass"] - geometric_mass) / geometric_mass,
+        "halo_particles": comm.allreduce(model.max_halo, op=MPI.MAX),
+        "neighbour_rebuilds": model.rebuilds,
+        "rhs_evaluations": model.evaluations,
+        "scheme": integ.scheme,
+        "cfl": integ.cfl,
+        "active_terms": sim.active_terms(),
+        "units": "cm, g, us, Mbar, kK; energy in Mbar cm3 (1e5 J)",
+    }
+
+
+def _picture(comm: MPI.Comm, out: Path, key: np.ndarray, fields: dict) -> None:
+    data = output.gather_sorted(comm, key, {"position": fields["position"],
+                                            "velocity": fields["velocity"]})
+    if data is not None:
+        speed = np.linalg.norm(data["velocity"], axis=1) * 10.0  # cm/us -> km/s
+        output.particle_picture(out / "particles_final.png", data["position"], speed,
+                                label="speed [km/s]")
+
+
+def _progress(comm: MPI.Comm, total: float, *, enabled: bool):
+    if comm.rank != 0 or not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="us", unit_scale=False, mininterval=1.0,
+                bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} us [{elapsed}<{remaining}]")
