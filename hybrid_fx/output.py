@@ -175,7 +175,7 @@ def configure_logging(comm: MPI.Comm, *, verbose: bool = False) -> None:
     level = logging.INFO if comm.rank == 0 else logging.WARNING
     if verbose:
         level = logging.DEBUG if comm.rank == 0 else logging.INFO
-    prefix = "" if comm.size == 1 else f"[rank {comm.rank}] "
+    prefix = "" if comm.rank == 0 else f"[rank {comm.rank}] "
     handler = logging.StreamHandler()
     handler.setFormatter(logging.Formatter(f"{prefix}%(message)s"))
     root = logging.getLogger("hybrid_fx")
