@@ -86,6 +86,12 @@ class ParticleSeries:
             with h5py.File(self.h5, "w"):
                 pass
 
+    @property
+    def last_time(self) -> float:
+        """Time of the last frame written [us] (-inf before the first)."""
+        times = self.comm.bcast([f[0] for f in self._frames] if self.comm.rank == 0 else None)
+        return times[-1] if times else -np.inf
+
     def write(self, t: float, key: npt.NDArray[np.int64],
               fields: dict[str, npt.NDArray]) -> None:
         """Append one frame; ``fields`` must hold ``position`` (n, 3); collective."""

@@ -437,8 +437,14 @@ def parse_scene(data: dict, file: str = "<scene>") -> Scene:
                  numerics=_numerics(r, data.get("numerics")))
 
 
-def load_scene(path: str | Path) -> Scene:
+def load_scene(path: str | Path, *, end_time: str | None = None,
+               cells_through_thinnest: int | None = None) -> Scene:
     """Read and validate a scene file; local, no collectives.
+
+    Args:
+        path: The TOML file.
+        end_time: Replaces ``scene.end_time`` (command-line override), validated the same way.
+        cells_through_thinnest: Replaces the ``[resolution]`` table.
 
     Raises:
         SceneError: If the file is missing, not TOML, or holds a bad value.
@@ -450,4 +456,8 @@ def load_scene(path: str | Path) -> Scene:
         raise SceneError(str(path), "<file>", "an existing scene file", str(path)) from None
     except tomllib.TOMLDecodeError as err:
         raise SceneError(str(path), "<file>", "valid TOML", str(err)) from None
+    if end_time is not None and isinstance(data.get("scene"), dict):
+        data["scene"]["end_time"] = end_time
+    if cells_through_thinnest is not None:
+        data["resolution"] = {"cells_through_thinnest": cells_through_thinnest}
     return parse_scene(data, str(path))

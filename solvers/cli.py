@@ -28,6 +28,12 @@ def _parser() -> argparse.ArgumentParser:
                    help="output folder (default: out/<scene name>, numbered if taken)")
     r.add_argument("--overwrite", action="store_true",
                    help="replace the files of an existing --out folder")
+    r.add_argument("--end-time", default=None, metavar="T",
+                   help="override scene.end_time, e.g. '1 us'")
+    r.add_argument("--resolution", type=int, default=None, metavar="N",
+                   help="override the resolution: N cells through the thinnest body")
+    r.add_argument("--steps", type=int, default=None, metavar="N",
+                   help="stop after N steps (a final frame is written)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--petsc", default="", metavar="OPTS",
                    help="PETSc options for the TS, e.g. '-ts_rk_type 4' (prefix hfx_ is added)")
@@ -77,8 +83,11 @@ def _run(args: argparse.Namespace) -> int:
     configure_logging(comm)
     try:
         # Every rank validates the scene itself: no collective before the input is known good.
-        scene = load_scene(args.scene)
+        scene = load_scene(args.scene, end_time=args.end_time,
+                           cells_through_thinnest=args.resolution)
         petsc = _petsc_options(args.petsc)
+        if args.steps is not None and args.steps < 1:
+            raise ValueError(f"--steps: expected a positive integer, given {args.steps}")
     except (SceneError, ValueError) as err:
         if comm.rank == 0:
             print(f"hybrid-fx: error: {err}", file=sys.stderr)
@@ -90,7 +99,7 @@ def _run(args: argparse.Namespace) -> int:
 
     try:
         run(comm, scene, out, overwrite=args.overwrite, progress=not args.no_progress,
-            petsc_options=petsc)
+            petsc_options=petsc, max_steps=args.steps)
     except (OutputError, InitialContact) as err:
         if comm.rank == 0:
             print(f"hybrid-fx: error: {err}", file=sys.stderr)

@@ -91,8 +91,11 @@ def _totals(sim: Simulation, y: np.ndarray) -> dict[str, Any]:
 
 
 def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
-        progress: bool = True, petsc_options: dict[str, str] | None = None) -> dict[str, Any]:
+        progress: bool = True, petsc_options: dict[str, str] | None = None,
+        max_steps: int | None = None) -> dict[str, Any]:
     """Run a scene to its end time, writing XDMF/HDF5, PNG and summary.json; collective.
+
+    ``max_steps`` stops the run early (status "step limit"), with a final frame.
 
     Returns:
         The summary (on every rank).
@@ -122,6 +125,9 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     solve0 = time.perf_counter()
     try:
         while integ.time < scene.end_time * (1 - 1e-12):
+            if max_steps is not None and integ.steps >= max_steps:
+                status = "step limit"
+                break
             if integ.steps >= scene.numerics.max_steps:
                 raise NumericalBlowUp(f"reached numerics.max_steps = "
                                       f"{scene.numerics.max_steps} at t = {integ.time:.6g} us")
@@ -141,12 +147,15 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     if bar is not None:
         bar.close()
     y = integ.state()
-    if status == "completed":
+    finished = status != "diverged"
+    if finished:
         integ.evaluate()
-    end = _totals(sim, y) if status == "completed" else start
+        if series.last_time < integ.time:
+            series.write(integ.time, model.particles.key, frame_fields(sim, y))
+    end = _totals(sim, y) if finished else start
     summary = _summary(sim, start, end, n_global=n_global, solve_s=solve_s,
                        wall_s=time.perf_counter() - wall0, status=status, diagnosis=diagnosis)
-    if status == "completed":
+    if finished:
         _picture(comm, out, model.particles.key, frame_fields(sim, y))
     output.write_summary(comm, out / "summary.json", summary)
     log.info("done: %d steps, %.4g us in %.1f s; energy error %.3e, momentum error %.3e",

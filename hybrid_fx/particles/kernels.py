@@ -22,6 +22,11 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+#: A reference pair counts as compressed below r0 (1 - REST_TOLERANCE): the rest distances are
+#: computed by other floating-point operations than r, and a last-bit difference must not
+#: make rho differ from rho0 at rest.
+REST_TOLERANCE = 1e-12
+
 
 @numba.njit(cache=True)
 def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho):
@@ -33,7 +38,7 @@ def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho):
         dz = x[i, 2] - x[j, 2]
         r = np.sqrt(dx * dx + dy * dy + dz * dz)
         if r0[p] > 0.0:
-            if r < r0[p]:
+            if r < r0[p] * (1.0 - REST_TOLERANCE):
                 q = r0[p] / r
                 w = q * q * q - 1.0
                 rho[i] += rho0[j] * w / nhat[i]
@@ -72,7 +77,7 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
         active = False
         dudr = 0.0
         if r0[p] > 0.0:
-            if r < r0[p]:
+            if r < r0[p] * (1.0 - REST_TOLERANCE):
                 active = True
                 q = r0[p] / r
                 dw = -3.0 * q * q * q / r

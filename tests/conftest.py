@@ -1,0 +1,42 @@
+"""Fixtures shared by the serial and the `mpirun -n 2` runs of the suite."""
+
+import shutil
+import tempfile
+from pathlib import Path
+
+import pytest
+from mpi4py import MPI
+
+import hybrid_fx  # noqa: F401  (sets up the DOLFINx wheel before dolfinx/petsc4py)
+
+
+@pytest.fixture
+def comm():
+    return MPI.COMM_WORLD
+
+
+@pytest.fixture
+def shared_tmp(comm):
+    """A temporary folder that every rank sees (created on rank 0, path broadcast)."""
+    path = Path(tempfile.mkdtemp(prefix="hfx_")) if comm.rank == 0 else None
+    path = comm.bcast(path, root=0)
+    yield path
+    comm.Barrier()
+    if comm.rank == 0:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+def plate_scene(**numerics):
+    """Two aluminium blocks, one moving onto the other at 500 m/s: a closed system."""
+    return {
+        "scene": {"end_time": 1.0, "name": "blocks"},
+        "resolution": {"cell_size": 0.1},
+        "numerics": numerics,
+        "bodies": [
+            {"type": "plate", "name": "target", "material": "aluminium", "thickness": 0.4,
+             "size": [0.6, 0.6], "center": [0, 0, 0]},
+            {"type": "plate", "name": "flyer", "material": "aluminium", "thickness": 0.4,
+             "size": [0.6, 0.6], "center": [0, 0, 0.52],
+             "velocity": {"speed": "500 m/s", "direction": [0, 0, -1]}},
+        ],
+    }

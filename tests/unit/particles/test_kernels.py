@@ -1,0 +1,110 @@
+"""Pair kernels on hand-made arrays: no mesh, no communicator."""
+
+import numpy as np
+import pytest
+
+from hybrid_fx.particles import kernels
+from hybrid_fx.particles.lattice import CENTRE, CORNER
+from hybrid_fx.particles.neighbours import neighbour_pairs
+
+RHO0 = 2.7
+BETA = 3.0 / 8.0
+
+
+def bcc_block(n, a=0.1):
+    """A BCC block of n^3 cells: arrays as the lattice builder makes them."""
+    g = np.arange(n + 1) * a
+    corners = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    c = (np.arange(n) + 0.5) * a
+    centres = np.stack(np.meshgrid(c, c, c, indexing="ij"), -1).reshape(-1, 3)
+    x = np.vstack([corners, centres])
+    nv, nc = len(corners), len(centres)
+    key = np.arange(nv + nc, dtype=np.int64)
+    kind = np.r_[np.full(nv, CORNER), np.full(nc, CENTRE)].astype(np.int32)
+    ref_keys = np.full((nv + nc, 8), -1, np.int64)
+    ref_rest = np.zeros((nv + nc, 8))
+    nhat = np.zeros(nv + nc)
+    idx = lambda i, j, k: (i * (n + 1) + j) * (n + 1) + k  # noqa: E731
+    for ci, (i, j, k) in enumerate(np.ndindex(n, n, n)):
+        cs = [idx(i + di, j + dj, k + dk) for di in (0, 1) for dj in (0, 1) for dk in (0, 1)]
+        ref_keys[nv + ci] = cs
+        ref_rest[nv + ci] = np.sqrt(3) / 2 * a
+        nhat[cs] += 1
+    nhat[nv:] = 8
+    h = np.full(nv + nc, np.sqrt(3) / 4 * a)  # 2 h = rest distance of reference pairs
+    return dict(x=x, kind=kind, key=key, ref_keys=ref_keys, ref_rest=ref_rest, nhat=nhat, h=h,
+                rho0=np.full(nv + nc, RHO0))
+
+
+def density(b, x):
+    pi, pj, r0 = neighbour_pairs(x, cutoff=2.5 * b["h"].max(), num_owned=len(x),
+                                 kind=b["kind"], key=b["key"], ref_keys=b["ref_keys"],
+                                 ref_rest=b["ref_rest"])
+    rho = b["rho0"].copy()
+    kernels.kernel_density(pi, pj, r0, np.ascontiguousarray(x), b["rho0"], b["h"], b["nhat"],
+                           BETA, rho)
+    return rho, (pi, pj, r0)
+
+
+def test_density_is_exactly_rho0_at_rest():
+    # Given a BCC block at rest, Then every particle has rho0 (eq 5 is silent: next lattice
+    # neighbours are 2/sqrt(3) times further than the eq 5 support).
+    b = bcc_block(3)
+    rho, (pi, pj, r0) = density(b, b["x"])
+    assert np.array_equal(rho, b["rho0"])
+    assert np.count_nonzero(r0) == 8 * 27  # every reference pair found, no other tagged
+
+
+@pytest.mark.parametrize("lam", [0.99, 0.95, 0.9, 0.87])
+def test_density_is_exact_under_uniform_compression(lam):
+    # Given every distance scaled by lambda (above 0.866, where eq 5 wakes up),
+    # Then rho = rho0 / lambda^3 for every particle, surface ones included, to round-off.
+    b = bcc_block(3)
+    rho, _ = density(b, lam * b["x"])
+    np.testing.assert_allclose(rho, RHO0 / lam**3, rtol=1e-13)
+
+
+def test_uniaxial_strain_density_follows_the_bond_length_formula():
+    # DESIGN.md section 5: along a cube axis every reference bond shortens by
+    # sqrt((2 + lam^2)/3), so an interior particle reads rho0 (3/(2 + lam^2))^(3/2).
+    b = bcc_block(4)
+    lam = 0.9
+    x = b["x"].copy()
+    x[:, 2] *= lam
+    rho, _ = density(b, x)
+    inner = np.all((b["x"] > 0.05) & (b["x"] < 0.35), axis=1)
+    np.testing.assert_allclose(rho[inner], RHO0 * (3 / (2 + lam**2)) ** 1.5, rtol=1e-13)
+
+
+def test_contact_kernel_between_bodies_is_linear_in_gap():
+    # Given two lone particles of different bodies inside each other's support (no reference
+    # pair), Then each gains rho0 * beta * (1 - r / 2h).
+    x = np.array([[0.0, 0, 0], [0.03, 0, 0]])
+    b = dict(kind=np.zeros(2, np.int32), key=np.arange(2, dtype=np.int64),
+             ref_keys=np.full((2, 8), -1, np.int64), ref_rest=np.zeros((2, 8)),
+             nhat=np.ones(2), h=np.array([0.02, 0.025]), rho0=np.array([2.7, 8.0]))
+    rho, _ = density(b, x)
+    assert rho[0] == pytest.approx(2.7 + 8.0 * BETA * (1 - 0.03 / 0.05))
+    assert rho[1] == pytest.approx(8.0 + 2.7 * BETA * (1 - 0.03 / 0.04))
+
+
+def test_pair_forces_conserve_momentum_and_dissipate():
+    # Given random compressed particles with random velocities and viscosity on,
+    # Then forces sum to zero (round-off) and every pair's dissipation is >= 0.
+    rng = np.random.default_rng(0)
+    b = bcc_block(3)
+    x = 0.85 * b["x"] + rng.normal(0, 0.003, b["x"].shape)
+    n = len(x)
+    v = rng.normal(0, 0.1, (n, 3))
+    rho, (pi, pj, r0) = density(b, x)
+    a = rng.uniform(0.0, 1e-4, n)
+    mass = np.full(n, 1e-3)
+    force, diss, heat, closing = np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(n)
+    kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, mass,
+                        np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009),
+                        0.5, 1.0, 0.1, force, diss, heat, closing)
+    scale = np.abs(force).sum()
+    assert scale > 0
+    np.testing.assert_allclose(force.sum(axis=0), 0.0, atol=1e-14 * scale)
+    assert np.all(diss >= 0) and diss.sum() > 0
+    assert abs(heat.sum()) < 1e-14 * np.abs(heat).sum()  # conduction moves heat, makes none
