@@ -74,6 +74,8 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
         ey = x[i, 1] - x[j, 1]
         ez = x[i, 2] - x[j, 2]
         r = np.sqrt(ex * ex + ey * ey + ez * ez)
+        if r == 0.0:
+            continue  # coincident particles: no line of centres, the pair force vanishes
         active = False
         dudr = 0.0
         if r0[p] > 0.0:
@@ -89,6 +91,17 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
             if r < 2.0 * h[i]:
                 active = True
                 dudr += a[j] * rho0[i] * beta * (-1.0 / (2.0 * h[i]))
+        wx = v[i, 0] - v[j, 0]
+        wy = v[i, 1] - v[j, 1]
+        wz = v[i, 2] - v[j, 2]
+        approach = (wx * ex + wy * ey + wz * ez) / r
+        if approach < 0.0:
+            # Every listed pair counts, touching or not, so that the step before first
+            # contact is already short enough not to jump bodies into each other.
+            if -approach > closing[i]:
+                closing[i] = -approach
+            if -approach > closing[j]:
+                closing[j] = -approach
         if not active:
             continue
         ex /= r
@@ -97,16 +110,8 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
         fx = -dudr * ex
         fy = -dudr * ey
         fz = -dudr * ez
-        wx = v[i, 0] - v[j, 0]
-        wy = v[i, 1] - v[j, 1]
-        wz = v[i, 2] - v[j, 2]
-        approach = wx * ex + wy * ey + wz * ez
         if approach < 0.0:
             speed = np.sqrt(wx * wx + wy * wy + wz * wz)
-            if -approach > closing[i]:
-                closing[i] = -approach
-            if -approach > closing[j]:
-                closing[j] = -approach
             mbar = 2.0 * mass[i] * mass[j] / (mass[i] + mass[j])
             hbar = 0.5 * (h[i] + h[j])
             cbar = 0.5 * (c[i] + c[j])

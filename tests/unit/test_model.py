@@ -1,0 +1,97 @@
+"""The particle right-hand side: exact gradient, conservation (serial and under mpirun)."""
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from hybrid_fx.scene import parse_scene
+from hybrid_fx.solvers.run import set_up
+from tests.conftest import plate_scene
+
+
+def test_forces_are_the_exact_gradient_of_the_stored_energy():
+    # Given compressed, jittered blocks in contact (eq 4 and eq 5 terms both active) with
+    # random entropies, When U0 is differenced in one particle's coordinates,
+    # Then -dU0/dc matches the force to 1e-6 (central differences, step 1e-7 cm).
+    comm = MPI.COMM_WORLD
+    sim = set_up(comm, parse_scene(plate_scene(viscosity_linear=0.0, viscosity_quadratic=0.0,
+                                               conduction=0.0)))
+    model = sim.model
+    ps = model.particles
+    y = sim.integrator.state()
+    rng = np.random.default_rng(7 + comm.rank)
+    centre = np.array([0, 0, 0.26])
+    y[:, :3] = centre + 0.84 * (y[:, :3] - centre) + rng.normal(0, 2e-3, (ps.size_local, 3))
+    y[:, 6] = ps.mass * rng.uniform(0, 2e-3, ps.size_local)
+
+    def energy(state):
+        model.rates(0.0, state)
+        return model.energies(state)[1]
+
+    force = model.rates(0.0, y)[:, 3:6]
+    assert comm.allreduce(int(np.count_nonzero(model.r0 == 0))) > 0  # eq 5 pairs exist
+    all_keys = np.sort(np.concatenate(comm.allgather(ps.key)))
+    checked = 0
+    for key in all_keys[:: len(all_keys) // 6][:6]:
+        here = np.flatnonzero(ps.key == key)
+        for d in range(3):
+            e = 1e-7
+            yp, ym = y.copy(), y.copy()
+            if here.size:
+                yp[here[0], d] += e
+                ym[here[0], d] -= e
+            g = (energy(yp) - energy(ym)) / (2 * e)
+            f = comm.allreduce(float(force[here[0], d]) if here.size else 0.0)
+            assert f == pytest.approx(-g, rel=1e-6, abs=1e-9)
+            checked += 1
+    assert checked == 18
+
+
+def run_steps(sim, steps):
+    integ = sim.integrator
+    integ.evaluate()
+    y0 = integ.state()
+    e0 = sum(sim.model.energies(y0))
+    p0 = sim.model.momentum(y0)
+    for _ in range(steps):
+        integ.step()
+    integ.evaluate()
+    y1 = integ.state()
+    return e0, p0, sum(sim.model.energies(y1)), sim.model.momentum(y1), y1
+
+
+def test_momentum_is_conserved_to_round_off_with_viscosity_and_conduction():
+    comm = MPI.COMM_WORLD
+    doc = plate_scene()
+    doc["bodies"][1]["velocity"]["speed"] = "3 km/s"
+    sim = set_up(comm, parse_scene(doc))
+    _, p0, _, p1, y1 = run_steps(sim, 60)
+    scale = comm.allreduce(float(np.abs(y1[:, 3:6]).sum()))
+    # round-off: 60 steps of sums over ~10 pairs per particle, relative to sum |p_i|
+    assert np.abs(p1 - p0).max() < 1e-13 * scale
+
+
+def test_energy_drift_below_1e_4_over_1000_small_steps_without_dissipation():
+    # Given viscosity and conduction off, RK4 and a small step (CFL 0.02), When two blocks
+    # collide at 500 m/s for 1000 steps (a tenth of the energy becomes internal),
+    # Then |H(t) - H(0)| / H(0) < 1e-4. The error is first order in the step, not fourth: the
+    # eq 4 kernel has a kink at r = r0 where the lattice sits at rest (docs/method.md).
+    comm = MPI.COMM_WORLD
+    doc = plate_scene(viscosity_linear=0.0, viscosity_quadratic=0.0, conduction=0.0,
+                      scheme="4", cfl=0.02)
+    sim = set_up(comm, parse_scene(doc))
+    e0, _, e1, _, _ = run_steps(sim, 1000)
+    _, internal = sim.model.energies(sim.integrator.state())
+    assert internal > 0.05 * e0  # the collision really converts energy
+    assert abs(e1 - e0) / e0 < 1e-4
+
+
+def test_dissipation_goes_to_entropy_and_total_entropy_grows():
+    comm = MPI.COMM_WORLD
+    doc = plate_scene()
+    doc["bodies"][1]["velocity"]["speed"] = "5 km/s"
+    sim = set_up(comm, parse_scene(doc))
+    s0 = comm.allreduce(float(sim.integrator.state()[:, 6].sum()))
+    run_steps(sim, 80)
+    s1 = comm.allreduce(float(sim.integrator.state()[:, 6].sum()))
+    assert s0 == 0.0 and s1 > 0.0
