@@ -1,0 +1,81 @@
+"""One rank and two ranks give the same answer (Spheral-style), through the command line."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.serial
+
+ROOT = Path(__file__).resolve().parents[2]
+DEMO = ROOT / "demos" / "sphere_on_plate.toml"
+MPIRUN = Path(sys.executable).parent / "mpirun"
+
+
+def hybrid_fx(ranks, *args, cwd):
+    cmd = [sys.executable, "-m", "hybrid_fx.solvers.cli", *args]
+    if ranks > 1:
+        cmd = [str(MPIRUN), "-n", str(ranks), *cmd]
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env, check=False)
+
+
+def last_frame(folder):
+    with h5py.File(folder / "particles.h5") as f:
+        last = f[f"step_{len(f) - 1}"]
+        return {k: last[k][()] for k in ("key", "position", "density", "velocity")}
+
+
+@pytest.fixture(scope="module")
+def hundred_steps(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("agree")
+    out = {}
+    for ranks in (1, 2):
+        done = hybrid_fx(ranks, "run", str(DEMO), "--out", str(tmp / f"r{ranks}"), "--steps",
+                         "100", "--no-progress", cwd=tmp)
+        assert done.returncode == 0, done.stderr
+        out[ranks] = (json.loads((tmp / f"r{ranks}" / "summary.json").read_text()),
+                      last_frame(tmp / f"r{ranks}"))
+    return out
+
+
+def test_same_particles_and_mass_on_one_and_two_ranks(hundred_steps):
+    (s1, f1), (s2, f2) = hundred_steps[1], hundred_steps[2]
+    assert s1["particles"] == s2["particles"]
+    assert np.array_equal(f1["key"], f2["key"])
+    assert s2["ranks"] == 2 and s2["halo_particles"] > 0
+
+
+def test_hundred_steps_agree_to_1e_10(hundred_steps):
+    # Same physics, different summation order across ranks: round-off only.
+    (s1, f1), (s2, f2) = hundred_steps[1], hundred_steps[2]
+    assert s1["steps"] == s2["steps"] == 100
+    span = np.ptp(f1["position"], axis=0).max()
+    assert np.abs(f1["position"] - f2["position"]).max() < 1e-10 * span
+    np.testing.assert_allclose(f2["density"], f1["density"], rtol=1e-10)
+    assert s2["energy_final"] == pytest.approx(s1["energy_final"], rel=1e-10)
+    assert s2["sim_time_us"] == pytest.approx(s1["sim_time_us"], rel=1e-12)
+
+
+def test_default_demo_energy_agrees_to_1e_8_and_forms_a_debris_cloud(tmp_path):
+    # The demo is also a regression test: it must finish, keep energy to 2% (its stated
+    # error is in docs/performance.md), push debris through the bumper, and agree across ranks.
+    summaries = {}
+    for ranks in (1, 2):
+        done = hybrid_fx(ranks, "run", str(DEMO), "--out", str(tmp_path / f"d{ranks}"),
+                         "--no-progress", cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        summaries[ranks] = json.loads((tmp_path / f"d{ranks}" / "summary.json").read_text())
+    s1, s2 = summaries[1], summaries[2]
+    assert s1["status"] == "completed" and s1["sim_time_us"] == pytest.approx(3.0)
+    assert s1["energy_rel_error"] < 0.02
+    assert s2["energy_final"] == pytest.approx(s1["energy_final"], rel=1e-8)
+    frame = last_frame(tmp_path / "d1")
+    behind = frame["position"][:, 2] < -0.0635 - 0.3  # 3 mm behind the bumper's rear face
+    assert behind.sum() > 1000
+    assert np.linalg.norm(frame["velocity"][behind], axis=1).mean() > 0.2  # > 2 km/s
