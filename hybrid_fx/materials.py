@@ -143,5 +143,6 @@ LIBRARY["aluminum"] = ALUMINIUM  # US spelling, as in the report
 
 def derive(base: Material, *, name: str, **overrides: float) -> Material:
     """A copy of ``base`` with some fields replaced (values already in internal units)."""
-    return replace(base, name=name, source=f"{base.source}; overridden: {sorted(overrides)}",
-                   **overrides)
+    changes: dict[str, object] = {"name": name, **overrides,
+                                  "source": f"{base.source}; overridden: {sorted(overrides)}"}
+    return replace(base, **changes)  # type: ignore[arg-type]

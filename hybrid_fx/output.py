@@ -61,7 +61,8 @@ def gather_sorted(comm: MPI.Comm, key: npt.NDArray[np.int64],
     assert keys is not None
     allkeys = np.concatenate(keys)
     order = np.argsort(allkeys, kind="stable")
-    out = {name: np.concatenate(parts)[order] for name, parts in gathered.items()}
+    out = {name: np.concatenate(parts)[order] for name, parts in gathered.items()
+           if parts is not None}
     out["key"] = allkeys[order]
     return out
 
@@ -167,11 +168,11 @@ def particle_picture(path: Path, position: npt.NDArray[np.float64],
     pv.OFF_SCREEN = True
     cloud = pv.PolyData(np.asarray(position, dtype=float))
     cloud[label] = np.asarray(scalar, dtype=float)
-    plotter = pv.Plotter(off_screen=True, window_size=(1200, 900))
+    plotter = pv.Plotter(off_screen=True, window_size=[1200, 900])
     plotter.add_mesh(cloud, scalars=label, point_size=3.0, render_points_as_spheres=False,
                      cmap="viridis")
-    plotter.view_vector(view_normal)
-    plotter.show_axes()
+    plotter.view_vector(view_normal)  # type: ignore[call-arg, arg-type]
+    plotter.show_axes()  # type: ignore[call-arg]
     plotter.screenshot(str(path))
     plotter.close()
 

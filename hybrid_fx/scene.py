@@ -427,9 +427,9 @@ def parse_scene(data: dict, file: str = "<scene>") -> Scene:
     if "cell_size" in res:
         cell_size = r.quantity(res["cell_size"], "resolution.cell_size", Dimension.LENGTH)
     else:
-        n = r.number(res["cells_through_thinnest"], "resolution.cells_through_thinnest",
-                     1, 1000, integer=True)
-        cell_size = thinnest / n
+        cells = r.number(res["cells_through_thinnest"], "resolution.cells_through_thinnest",
+                         1, 1000, integer=True)
+        cell_size = thinnest / cells
     used = {b.material for b in bodies}
     return Scene(file=file, name=name, end_time=end_time, output_interval=interval,
                  cell_size=cell_size, bodies=tuple(bodies),

@@ -30,10 +30,10 @@ def _cells_for(particles: int) -> int:
 
 def worker(*, particles: int, steps: int) -> int:
     """Run the timed steps on this MPI job and print one JSON line on rank 0; collective."""
+    import dolfinx.mesh
     import numpy as np
     from mpi4py import MPI
 
-    import dolfinx.mesh
     from hybrid_fx.materials import ALUMINIUM
     from hybrid_fx.model import Dissipation, ParticleModel
     from hybrid_fx.particles.lattice import build_particles

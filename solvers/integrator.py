@@ -33,9 +33,8 @@ class Integrator:
 
     def __init__(self, comm: MPI.Comm, model: ParticleModel, y0: npt.NDArray[np.float64], *,
                  scheme: str, cfl: float, petsc_options: dict[str, str] | None = None):
-        from petsc4py import PETSc
-
         from dolfinx.la.petsc import create_vector
+        from petsc4py import PETSc
 
         self.comm = comm
         self.model = model
@@ -44,18 +43,18 @@ class Integrator:
         self.x = create_vector([(model.particles.index_map, BLOCK)])
         self.x.getArray()[:] = y0.ravel()
         opts = PETSc.Options()
-        opts[f"{PREFIX}ts_adapt_type"] = "none"
+        opts[f"{PREFIX}ts_adapt_type"] = "none"  # type: ignore[index]
         for k, v in (petsc_options or {}).items():
-            opts[f"{PREFIX}{k}"] = v
-        ts = PETSc.TS().create(comm)
+            opts[f"{PREFIX}{k}"] = v  # type: ignore[index]
+        ts = PETSc.TS().create(comm)  # type: ignore[arg-type]
         ts.setOptionsPrefix(PREFIX)
-        ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
+        ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)  # type: ignore[arg-type]
         ts.setType(PETSc.TS.Type.RK)
         ts.setRKType(scheme)
         ts.setRHSFunction(self._rhs, self.x.duplicate())
         ts.setMaxTime(1e300)
         ts.setMaxSteps(2**31 - 1)
-        ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
+        ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)  # type: ignore[arg-type]
         ts.setTime(0.0)
         ts.setTimeStep(1.0)
         ts.setFromOptions()
@@ -84,7 +83,7 @@ class Integrator:
 
     def state(self) -> npt.NDArray[np.float64]:
         """Current blocked state (n, 7), a copy."""
-        return self.x.getArray(readonly=True).reshape(-1, BLOCK).copy()
+        return np.array(self.x.getArray(readonly=True), dtype=np.float64).reshape(-1, BLOCK)
 
     def evaluate(self) -> npt.NDArray[np.float64]:
         """Evaluate the model at the current state (refreshes its fields); collective."""

@@ -28,7 +28,10 @@ def _cell_keys(x: npt.NDArray[np.float64], size: float) -> npt.NDArray[np.int64]
         k = np.int64(0)
         for d in range(3):
             c = np.int64(np.floor(x[i, d] / size)) + _OFFSET
-            c = min(max(c, 0), hi)
+            if c < 0:
+                c = np.int64(0)
+            elif c > hi:
+                c = np.int64(hi)
             k = (k << _BITS) | c
         keys[i] = k
     return keys

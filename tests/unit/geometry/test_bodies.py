@@ -14,6 +14,8 @@ import dolfinx_solver  # noqa: F401  # isort: skip - must load MPI before the do
 import gmsh
 import numpy as np
 import pytest
+from mpi4py import MPI
+
 from hybrid_fx.geometry.bodies import plate, sphere
 from hybrid_fx.geometry.mesh import (
     DOLFINX_FROM_GMSH_HEX,
@@ -22,7 +24,6 @@ from hybrid_fx.geometry.mesh import (
     hex_volumes,
     min_scaled_jacobian,
 )
-from mpi4py import MPI
 
 COMM = MPI.COMM_WORLD
 UNIT_CUBE = np.array([[(k >> d) & 1 for d in range(3)] for k in range(8)], dtype=float)
