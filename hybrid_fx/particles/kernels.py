@@ -28,7 +28,7 @@ import numpy as np
 REST_TOLERANCE = 1e-12
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho):
     """Add eq 4-5 kernel sums to ``rho`` (pre-filled with rho0); local."""
     for p in range(pi.shape[0]):
@@ -50,7 +50,7 @@ def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho):
                 rho[j] += rho0[i] * beta * (1.0 - r / (2.0 * h[i]))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
                 visc_linear, visc_quadratic, conduction, force, dissipation, heat, closing):
     """Conservative, viscous and conduction terms of every pair; local.
@@ -135,7 +135,7 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
         force[j, 2] -= fz
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def stable_step(h, rho0, rho, c, closing, visc_linear, visc_quadratic, n_owned):
     """Largest stable step over owned particles [us]: min l_i / (c_eff,i), before the CFL factor.
 

@@ -38,43 +38,57 @@ def _cell_keys(x: npt.NDArray[np.float64], size: float) -> npt.NDArray[np.int64]
 
 
 @numba.njit(cache=True)
-def _pairs(x, cutoff, n_owned, count_only, out_i, out_j):
+def _pairs(x, cutoff, n_owned, capacity):
+    """Pairs closer than cutoff, cell by cell; returns (i, j, count) or count > capacity."""
     n = x.shape[0]
     keys = _cell_keys(x, cutoff)
     order = np.argsort(keys)
     sk = keys[order]
+    # Occupied cells as runs of equal keys in the sorted order.
+    starts = np.empty(n + 1, np.int64)
+    ncell = 0
+    for a in range(n):
+        if a == 0 or sk[a] != sk[a - 1]:
+            starts[ncell] = a
+            ncell += 1
+    starts[ncell] = n
     c2 = cutoff * cutoff
     mask = (1 << _BITS) - 1
+    out_i = np.empty(capacity, np.int32)
+    out_j = np.empty(capacity, np.int32)
     m = 0
-    for a in range(n):
-        i = order[a]
-        k = sk[a]
+    for c in range(ncell):
+        a0, a1 = starts[c], starts[c + 1]
+        k = sk[a0]
         cx, cy, cz = (k >> (2 * _BITS)) & mask, (k >> _BITS) & mask, k & mask
         for dx in range(-1, 2):
             for dy in range(-1, 2):
                 for dz in range(-1, 2):
                     nk = ((cx + dx) << (2 * _BITS)) | ((cy + dy) << _BITS) | (cz + dz)
                     if nk < k:
-                        continue  # each pair of cells visited once, from the lower key
-                    lo = np.searchsorted(sk, nk)
-                    b = lo
-                    while b < n and sk[b] == nk:
-                        j = order[b]
-                        b += 1
-                        if nk == k and j <= i:
-                            continue
-                        if i >= n_owned and j >= n_owned:
-                            continue
-                        r2 = 0.0
-                        for d in range(3):
-                            t = x[i, d] - x[j, d]
-                            r2 += t * t
-                        if r2 < c2:
-                            if not count_only:
-                                out_i[m] = min(i, j)
-                                out_j[m] = max(i, j)
-                            m += 1
-    return m
+                        continue  # each pair of cells once, from the lower key
+                    b0 = np.searchsorted(sk, nk)
+                    if b0 >= n or sk[b0] != nk:
+                        continue
+                    b1 = b0
+                    while b1 < n and sk[b1] == nk:
+                        b1 += 1
+                    for a in range(a0, a1):
+                        i = order[a]
+                        for b in range(b0 if nk != k else a + 1, b1):
+                            j = order[b]
+                            if i >= n_owned and j >= n_owned:
+                                continue
+                            r2 = 0.0
+                            for d in range(3):
+                                s = x[i, d] - x[j, d]
+                                r2 += s * s
+                            if r2 < c2:
+                                if m < capacity:
+                                    out_i[m] = min(i, j)
+                                    out_j[m] = max(i, j)
+                                m += 1
+    return out_i, out_j, m
 
 
 @numba.njit(cache=True)
@@ -115,10 +129,11 @@ def neighbour_pairs(
     if cutoff <= 0:
         raise ValueError(f"cutoff must be positive, got {cutoff}")
     x = np.ascontiguousarray(x, dtype=np.float64)
-    dummy = np.empty(0, np.int32)
-    m = _pairs(x, cutoff, num_owned, True, dummy, dummy)
-    pi, pj = np.empty(m, np.int32), np.empty(m, np.int32)
-    _pairs(x, cutoff, num_owned, False, pi, pj)
-    order = np.lexsort((pj, pi))  # deterministic order, independent of the cell sort
-    pi, pj = pi[order], pj[order]
+    capacity = 16 * x.shape[0] + 16
+    while True:
+        pi, pj, m = _pairs(x, cutoff, num_owned, capacity)
+        if m <= capacity:
+            break
+        capacity = m  # compressed debris: more pairs than guessed, count is now exact
+    pi, pj = pi[:m].copy(), pj[:m].copy()
     return pi, pj, _reference_rest(pi, pj, kind, key, ref_keys, ref_rest)
