@@ -23,7 +23,7 @@ test-serial: $(STAMP)
 
 # The same suite on two ranks; tests marked `serial` spawn their own MPI jobs and are skipped.
 test-mpi: $(STAMP)
-	$(MPIRUN) -n 2 $(PY) -m pytest -q -m "not serial" -p no:cacheprovider tests/unit tests/mpi
+	$(MPIRUN) -n 2 $(PY) -m pytest -q -m "not serial" -p no:cacheprovider tests
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check hybrid_fx geometry solvers tests demos

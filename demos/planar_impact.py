@@ -1,7 +1,7 @@
 """Symmetric planar plate impact: the simulated Hugoniot of aluminium against the EOS's own.
 
 Setup. A thin aluminium flyer (0.3 cm) moves along -z at speed V onto a thicker aluminium
-target (0.6 cm) at rest, both 2.4 cm x 2.4 cm wide, with a gap of two cells between them (the
+target (0.6 cm) at rest, both 2.4 cm x 2.4 cm wide, with a gap of 1.5 cells between them (the
 model refuses bodies that start within the contact kernel's reach). Default numerics, particle
 terms only (no strength). Because the impact is symmetric, the contact face moves at V/2 and
 the target's shocked material has particle velocity up = V/2.
@@ -49,11 +49,15 @@ from hybrid_fx.solvers.run import set_up
 
 FLYER, TARGET, WIDTH = 0.3, 0.6, 2.4  # thicknesses and lateral size [cm]
 COLUMN = 0.3  # half width of the measured centre column [cm]
+#: Gap in cells: beyond the contact kernel's reach (sqrt(3)/2 cell, the corner-centre
+#: distance), short enough not to waste steps on free flight.
+GAP_CELLS = 1.5
 
 
-def scene_dict(speed: float, cell_size: float, width: float = WIDTH) -> dict:
-    """The scene: target (body 0) below z = 0, flyer above a two-cell gap, moving along -z."""
-    gap = 2.0 * cell_size
+def scene_dict(speed: float, cell_size: float, width: float = WIDTH,
+               cfl: float | None = None) -> dict:
+    """The scene: target (body 0) below z = 0, flyer above the gap, moving along -z."""
+    gap = GAP_CELLS * cell_size
     return {
         "scene": {"name": "planar_impact", "end_time": 1.0},
         "resolution": {"cell_size": cell_size},
@@ -64,6 +68,7 @@ def scene_dict(speed: float, cell_size: float, width: float = WIDTH) -> dict:
              "size": [width, width], "center": [0, 0, gap + FLYER / 2],
              "velocity": {"speed": speed, "direction": [0, 0, -1]}},
         ],
+        "numerics": {} if cfl is None else {"cfl": cfl},
     }
 
 
@@ -102,19 +107,20 @@ def _front(col: dict[str, np.ndarray], threshold: float) -> float:
 
 
 def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = WIDTH,
-            comm=MPI.COMM_WORLD) -> dict:
+            cfl: float | None = None, comm=MPI.COMM_WORLD) -> dict:
     """Run the impact at ``speed_km_s`` and return simulated and Rankine-Hugoniot states.
 
     Collective on ``comm``; every rank returns the same dict. Velocities in the dict are
-    cm/us, pressures Mbar, densities g/cm3, times s (wall) and us (simulated).
+    cm/us, pressures Mbar, densities g/cm3, times s (wall) and us (simulated). ``cfl``
+    replaces the default Courant number (None: the scene default).
     """
     wall0 = time.perf_counter()
     v = speed_km_s / 10.0  # cm/us
-    sim = set_up(comm, parse_scene(scene_dict(v, cell_size_cm, width_cm)))
+    sim = set_up(comm, parse_scene(scene_dict(v, cell_size_cm, width_cm, cfl)))
     n_particles = comm.allreduce(sim.model.size_local, op=MPI.SUM)
     up_est = v / 2
     us_est = ALUMINIUM.bulk_sound_speed + ALUMINIUM.hugoniot_slope * up_est
-    t_contact = 2.0 * cell_size_cm / v
+    t_contact = GAP_CELLS * cell_size_cm / v
     t_a, t_b = t_contact + 0.25 * TARGET / us_est, t_contact + 0.5 * TARGET / us_est
 
     sim.integrator.run_until(t_a)
@@ -143,10 +149,11 @@ def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = 
     sim_state["momentum_flux_pressure"] = rho0 * shock_speed * sim_state["particle_velocity"]
 
     rh = shock_state(EquationOfState(ALUMINIUM.reference_table()), v / 2)
-    ref = {"pressure": rh.pressure, "density": rh.density, "particle_velocity": rh.particle_velocity,
-           "shock_speed": rh.shock_speed}
+    ref = {"pressure": rh.pressure, "density": rh.density,
+           "particle_velocity": rh.particle_velocity, "shock_speed": rh.shock_speed}
     return {
         "speed_km_s": speed_km_s, "cell_size_cm": cell_size_cm, "ranks": comm.size,
+        "cfl": sim.integrator.cfl,
         "particles": n_particles, "shocked_particles": int(np.count_nonzero(shocked)),
         "times_us": (t_a, t_b), "steps": sim.integrator.steps,
         "lattice_stretch": stretch,
@@ -162,13 +169,16 @@ def main() -> None:
     ap.add_argument("--speed", type=float, default=2.0, help="impact speed [km/s]")
     ap.add_argument("--cell-size", type=float, default=0.05, help="hex edge [cm]")
     ap.add_argument("--width", type=float, default=WIDTH, help="plate lateral size [cm]")
+    ap.add_argument("--cfl", type=float, default=None, help="Courant number (default: 0.3)")
     args = ap.parse_args()
-    r = measure(speed_km_s=args.speed, cell_size_cm=args.cell_size, width_cm=args.width)
+    r = measure(speed_km_s=args.speed, cell_size_cm=args.cell_size, width_cm=args.width,
+                cfl=args.cfl)
     if MPI.COMM_WORLD.rank != 0:
         return
     s, a, e = r["simulated"], r["rankine_hugoniot"], r["rel_error"]
     print(f"V = {r['speed_km_s']:g} km/s, cell {r['cell_size_cm']:g} cm, {r['particles']} "
-          f"particles on {r['ranks']} rank(s), {r['steps']} steps, {r['wall_s']:.1f} s wall; "
+          f"particles on {r['ranks']} rank(s), CFL {r['cfl']:g}, {r['steps']} steps, "
+          f"{r['wall_s']:.1f} s wall; "
           f"{r['shocked_particles']} shocked particles at t = {r['times_us'][1]:.3f} us")
     print(f"{'':24s}{'simulated':>12s}{'R-H':>12s}{'rel. err':>10s}")
     for key, label in [("particle_velocity", "up [km/s]"), ("shock_speed", "Us [km/s]"),

@@ -151,9 +151,10 @@ class ParticleSeries:
 
 
 def write_summary(comm: MPI.Comm, path: Path, summary: dict[str, Any]) -> None:
-    """Write ``summary.json`` on rank 0; collective only in that all ranks call it."""
+    """Write ``summary.json`` on rank 0; collective (returns once the file is on disk)."""
     if comm.rank == 0:
         path.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    comm.Barrier()
 
 
 def particle_picture(path: Path, position: npt.NDArray[np.float64],

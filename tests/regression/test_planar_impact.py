@@ -1,0 +1,69 @@
+"""Symmetric aluminium plate impact at 2 km/s against the EOS's Rankine-Hugoniot state.
+
+Runs demos/planar_impact.py at 0.04 cm cells on 1.6 cm wide plates (~79k particles, ~25 s on
+one core); 1.6 cm keeps the centre column in uniaxial strain until t_b = 0.74 us (lateral
+release from 0.8 cm needs ~0.8 us after contact). Measured values (1 rank, this resolution)
+are quoted next to each bound; the same run under mpirun -n 2 gives the same numbers.
+"""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+from mpi4py import MPI
+
+DEMO = Path(__file__).resolve().parents[2] / "demos" / "planar_impact.py"
+
+
+def _demo():
+    spec = importlib.util.spec_from_file_location("planar_impact_demo", DEMO)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def result():
+    return _demo().measure(speed_km_s=2.0, cell_size_cm=0.04, width_cm=1.6,
+                           comm=MPI.COMM_WORLD)
+
+
+def test_enough_shocked_particles(result):
+    # Measured 1800 particles in the up ~ V/2 plateau of the centre column.
+    assert result["shocked_particles"] >= 200
+
+
+def test_particle_velocity_is_half_the_impact_speed(result):
+    # Symmetric impact: the contact face, hence the shocked target, moves at V/2 (momentum
+    # symmetry of equal plates). Measured -1.4% (the plateau is still forming at 0.04 cm).
+    err = result["simulated"]["particle_velocity"] / (0.2 / 2) - 1.0
+    assert abs(err) < 0.05
+
+
+def test_kernel_density_matches_the_bcc_prediction(result):
+    # DESIGN: a BCC lattice compressed by lambda along a cube axis has kernel density
+    # rho0 (3/(2 + lambda^2))^(3/2). With the measured lattice stretch (0.864) the
+    # prediction is 3.082 g/cm3 and the particles read 3.083 (+0.03%). 1% allows for the
+    # layer-fit scatter; a change in the kernel or in the particle layout would exceed it.
+    sim = result["simulated"]["density"]
+    assert abs(sim / result["kernel_density_predicted"] - 1.0) < 0.01
+
+
+def test_density_reads_low_as_predicted(result):
+    # Kernel density against the R-H density: measured -2.6% (3.083 vs 3.167 g/cm3), the
+    # DESIGN under-read at lambda ~ 0.86. Bounds: [-4%, -1%].
+    assert -0.04 < result["rel_error"]["density"] < -0.01
+
+
+def test_pressure_against_rankine_hugoniot(result):
+    # Measured -19.0% (14.8 vs 18.3 GPa): the EOS pressure at the 2.6% low kernel density
+    # (the Hugoniot is stiff there, dlnP/dlnrho ~ 7). Bounds +-6% around the measured error;
+    # a pressure at the R-H value or below -25% would mean the kernel, EOS or contact changed.
+    assert -0.25 < result["rel_error"]["pressure"] < -0.13
+
+
+def test_shock_speed_against_rankine_hugoniot(result):
+    # Front (V/4 crossing) speed between a quarter and a half of the target: measured
+    # -8.3% (6.22 vs 6.79 km/s), low because the pressure is low and the front is still
+    # steepening. 15% bounds a wave travelling at the wrong speed (e.g. c0 or 2 c0).
+    assert abs(result["rel_error"]["shock_speed"]) < 0.15
