@@ -74,7 +74,7 @@ class ParticleModel:
     """
 
     def __init__(self, comm: MPI.Comm, particles: ParticleSet, materials: list[Material], *,
-                 dissipation: Dissipation):
+                 dissipation: Dissipation, strength: bool = True):
         self.comm = comm
         self.particles = particles
         self.dissipation = dissipation
@@ -92,6 +92,16 @@ class ParticleModel:
         self.dt_stable = np.inf
         self.fields: Fields | None = None
         self._limit_radii_at_rest()
+        self.elements = None
+        has_strength = any(m.shear_modulus > 0 for m in materials) and strength
+        if has_strength:
+            from hybrid_fx.elements.terms import ElementTerms
+
+            terms = ElementTerms(comm, particles, materials)
+            if comm.allreduce(terms.size_local) > 0:
+                self.elements = terms
+        self._shear_c2 = (self.elements.wave_speed_squared_shear() if self.elements
+                          else np.zeros(particles.size_local))
 
     # -- state layout ------------------------------------------------------------------
     @property
@@ -213,9 +223,14 @@ class ParticleModel:
         kernels.pair_forces(self.pi, self.pj, self.r0, xl, vl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                             a_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic, d.conduction,
                             force, diss, heat, closing)
+        if self.elements is not None:
+            force[:n] += self.elements.forces(x)
         self.fields = Fields(rho_o, p, theta, c, u)
+        # Elements add the shear wave speed: c^2 + 4/3 mu / rho0.
+        c_wave = np.sqrt(c * c + self._shear_c2) if self.elements is not None else c
         self.dt_stable = min(self.dt_stable, kernels.stable_step(
-            self.particles.h, self.particles.rho0, rho_o, c, closing, d.linear, d.quadratic, n))
+            self.particles.h, self.particles.rho0, rho_o, c_wave, closing, d.linear,
+            d.quadratic, n))
         self.evaluations += 1
         out = np.empty_like(y)
         out[:, :3] = v
@@ -247,8 +262,28 @@ class ParticleModel:
         kinetic = 0.5 * float(np.sum(np.sum(y[:, 3:6] ** 2, axis=1) / m))
         assert self.fields is not None
         internal = float(np.sum(m * self.fields.internal_energy))
+        if self.elements is not None:
+            internal += self.elements.energy_local
         return (self.comm.allreduce(kinetic, op=MPI.SUM),
                 self.comm.allreduce(internal, op=MPI.SUM))
+
+    def after_step(self, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64] | None:
+        """Once-per-step element updates (plastic flow, damage); the new state or None.
+
+        The stored energy they release goes to the particles' entropy exactly:
+        u(rho, s + ds) - u(rho, s) = de gives ds = c_v ln(1 + de / (c_v theta)) for the EOS
+        form of :mod:`hybrid_fx.eos` (theta from the step's last evaluation). Collective.
+        """
+        if self.elements is None:
+            return None
+        assert self.fields is not None
+        released = self.elements.inelastic_update(np.ascontiguousarray(y[:, :3]),
+                                                  self.fields.temperature)
+        m = self.particles.mass
+        theta = self.fields.temperature
+        out = y.copy()
+        out[:, 6] += m * self.cv * np.log1p(released / (m * self.cv * theta))
+        return out
 
     def momentum(self, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Global linear momentum [g cm/us]; collective."""

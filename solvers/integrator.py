@@ -112,6 +112,9 @@ class Integrator:
             if err is not None:
                 raise err from None
             raise
+        updated = self.model.after_step(self.state())
+        if updated is not None:
+            self.x.getArray()[:] = updated.ravel()
         return dt
 
     def run_until(self, t_end: float, *, on_step: Callable[[float], None] | None = None

@@ -41,8 +41,10 @@ class Simulation:
             terms.append("numerical viscosity eq 27 (approaching pairs)")
         if d.conduction > 0:
             terms.append("numerical conduction eq 30")
-        # Element strength, tension, plasticity and damage belong to the element half of the
-        # method; no element term is built for this scene.
+        if self.model.elements is not None:
+            strong = sorted(n for n in self.material_names if mats[n].shear_modulus > 0)
+            terms += [f"hex shear eq 12 ({', '.join(strong)})", "pyramid tension eq 11",
+                      "plasticity eqs 16-22", "damage eqs 23-24 (fixed steps) and melting"]
         return terms
 
 
@@ -197,6 +199,8 @@ def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int, solve_s:
         "mass_rel_error": abs(end["mass"] - start["mass"]) / start["mass"],
         "mass_vs_geometry_rel_error": (start["mass"] - geometric_mass) / geometric_mass,
         "halo_particles": comm.allreduce(model.max_halo, op=MPI.MAX),
+        **(model.elements.totals() if model.elements is not None else
+           {"elements": 0, "failed_elements": 0, "plastic_work": 0.0, "damage_energy": 0.0}),
         "neighbour_rebuilds": model.rebuilds,
         "rhs_evaluations": model.evaluations,
         "scheme": integ.scheme,

@@ -45,6 +45,11 @@ class ParticleSet:
         num_vertices_owned: The first this many particles are corner particles.
         index_map: DOLFINx index map of the particles (owned corners, owned centres;
             ghosts are the ghost vertices), for the distributed state vectors.
+        cell_particles: (num_cells, 9) local particle indices of each owned cell's 8
+            corners (DOLFINx vertex order; ghosts numbered after the owned particles, as in
+            ``index_map``) and its centre.
+        cell_x0: (num_cells, 8, 3) reference corner positions [cm].
+        cell_body: (num_cells,) body index of each owned cell.
     """
 
     x: npt.NDArray[np.float64]
@@ -60,6 +65,9 @@ class ParticleSet:
     body: npt.NDArray[np.int32]
     num_vertices_owned: int
     index_map: object
+    cell_particles: npt.NDArray[np.int32]
+    cell_x0: npt.NDArray[np.float64]
+    cell_body: npt.NDArray[np.int32]
 
     @property
     def size_local(self) -> int:
@@ -155,6 +163,10 @@ def build_particles(
     ref_rest = np.zeros((n, 8))
     ref_rest[nv_own:] = rest
     vbody = cell_body[v_cell]
+    # Vertex v -> particle: owned vertices keep their index; ghost vertices follow the
+    # owned particles, in the index map's ghost order (the vertex map's ghost order).
+    vertex_particle = np.where(c2v < nv_own, c2v, n + (c2v - nv_own))
+    cell_particles = np.column_stack([vertex_particle, nv_own + np.arange(nc)]).astype(np.int32)
     return ParticleSet(
         x=np.ascontiguousarray(np.vstack([xv[:nv_own], centre_x])),
         mass=np.concatenate([acc[:, 0], cell_mass / 2.0]),
@@ -169,4 +181,7 @@ def build_particles(
         body=np.concatenate([vbody, cell_body]).astype(np.int32),
         num_vertices_owned=nv_own,
         index_map=_particle_index_map(comm, vmap, n),
+        cell_particles=cell_particles,
+        cell_x0=corners,
+        cell_body=np.asarray(cell_body, dtype=np.int32),
     )

@@ -33,7 +33,8 @@ def test_summary_has_the_promised_fields(short_run, comm):
     assert on_disk["ranks"] == comm.size
     assert on_disk["sim_time_us"] == pytest.approx(0.2)
     assert on_disk["mass_rel_error"] == 0.0
-    assert not any("element" in t for t in on_disk["active_terms"])  # no strength built
+    assert any("hex shear" in t for t in on_disk["active_terms"])  # aluminium has strength
+    assert on_disk["elements"] > 0 and on_disk["failed_elements"] == 0
     assert (out / "particles_final.png").stat().st_size > 10_000
 
 
@@ -83,3 +84,16 @@ def test_existing_output_folder_is_not_overwritten(comm, shared_tmp):
     with pytest.raises(OutputError, match="exists and is not empty"):
         prepare_folder(comm, folder, overwrite=False)
     assert (folder / "keep.txt").read_text() == "precious"
+
+
+def test_a_scene_without_strength_builds_no_element_terms(comm, shared_tmp):
+    # Given a material with no shear modulus, Then no element is built, the log's active
+    # terms say so, and the summary counts no elements.
+    doc = plate_scene()
+    doc["scene"]["end_time"] = 0.05
+    doc["materials"] = {"fluid_al": {"base": "aluminium", "shear_modulus": 0.0}}
+    for body in doc["bodies"]:
+        body["material"] = "fluid_al"
+    summary = run(comm, parse_scene(doc), shared_tmp / "hydro", progress=False)
+    assert summary["elements"] == 0
+    assert not any("shear" in t or "tension" in t for t in summary["active_terms"])

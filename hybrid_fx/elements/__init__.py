@@ -1,0 +1,1 @@
+"""Element half of the hybrid method: hexahedron shear, pyramid tension, plasticity, damage."""

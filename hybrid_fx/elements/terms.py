@@ -1,0 +1,259 @@
+"""The element half of the hybrid method on DOLFINx/PETSc data: forces and inelastic updates.
+
+Each owned hex of a strength material carries shear (eq 12, :mod:`.hexahedron`) and its six
+pyramids hydrostatic tension (eq 11, :mod:`.pyramid`). Corner particles may be ghosts (owned
+by another rank): their positions come by a forward ghost update of a ghosted PETSc vector on
+the particle index map, and the element forces on them go back to their owners by a reverse
+scatter-add. Element internal state (plastic strain, damage, historical maxima) is cell data
+of the owned cells; it never moves.
+
+Once per step, :meth:`ElementTerms.inelastic_update` applies plastic flow (eqs 16-22) and
+damage (eqs 23-24, or 25/26), and credits the stored energy they release, 1/9 to each of the
+element's 9 particles, to the particles' entropy (eq 29), so that H = T + U is kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import numpy.typing as npt
+from mpi4py import MPI
+
+from hybrid_fx.elements import damage as dmg
+from hybrid_fx.elements.hexahedron import reference_gradients, shear_forces
+from hybrid_fx.elements.plasticity import (
+    effective_plastic_strain_increment,
+    effective_stress,
+    plastic_increment,
+    yield_stress,
+)
+from hybrid_fx.elements.pyramid import (
+    mean_tensile_pressure,
+    reference_pyramid_volumes,
+    tension_forces,
+)
+from hybrid_fx.geometry.mesh import hex_volumes
+from hybrid_fx.materials import Material
+from hybrid_fx.particles.lattice import ParticleSet
+
+#: Steps from meeting a failure criterion to complete loss of cohesion (eq 23-24's n_f).
+DAMAGE_STEPS = 10
+
+
+@numba.njit(cache=True)
+def _scatter_add(index, values, out):
+    """out[index[k]] += values[k] row by row (np.add.at, compiled); local."""
+    for k in range(index.shape[0]):
+        for c in range(values.shape[1]):
+            out[index[k], c] += values[k, c]
+
+
+@dataclass
+class ElementState:
+    """Internal state of the owned strength elements (cell data, one row per element).
+
+    Attributes:
+        d: Deviatoric damage [-].
+        D: Normal damage [-].
+        Ep: Plastic strain tensor [-], (n, 3, 3).
+        eps_p: Effective plastic strain [-].
+        theta_h: Maximum historical homologous temperature [-].
+        sigma_max: Maximum historical principal stress of eq 19's S [Mbar].
+        p_max: Maximum historical tensile pressure [Mbar].
+    """
+
+    d: npt.NDArray[np.float64]
+    D: npt.NDArray[np.float64]
+    Ep: npt.NDArray[np.float64]
+    eps_p: npt.NDArray[np.float64]
+    theta_h: npt.NDArray[np.float64]
+    sigma_max: npt.NDArray[np.float64]
+    p_max: npt.NDArray[np.float64]
+
+    @classmethod
+    def intact(cls, n: int) -> ElementState:
+        """Undamaged, unstrained elements."""
+        z = np.zeros(n)
+        return cls(z.copy(), z.copy(), np.zeros((n, 3, 3)), z.copy(), z.copy(), z.copy(),
+                   z.copy())
+
+    @property
+    def active(self) -> npt.NDArray[np.bool_]:
+        """Elements that still carry force (not failed)."""
+        return (self.d < 1.0) & (self.D < 1.0)
+
+
+class ElementTerms:
+    """Element forces and inelastic updates for one rank's owned strength cells.
+
+    Args:
+        comm: Communicator of the particle set.
+        particles: Owned particles, with their cell connectivity.
+        materials: Materials by index; cells whose material has no shear modulus get no
+            element (a hydrodynamic material builds no element terms).
+    """
+
+    def __init__(self, comm: MPI.Comm, particles: ParticleSet, materials: list[Material]):
+        from dolfinx.la.petsc import create_vector
+
+        self.comm = comm
+        self.particles = particles
+        cell_mat = particles.material[particles.cell_particles[:, 8]]
+        strong = np.array([m.shear_modulus > 0 for m in materials])[cell_mat]
+        self.cells = np.flatnonzero(strong)
+        self.conn = particles.cell_particles[self.cells]  # (n, 9): 8 corners, centre
+        mats = cell_mat[self.cells]
+        col = {f: np.array([getattr(m, f) for m in materials])[mats] for f in (
+            "shear_modulus", "bulk_modulus", "yield_initial", "yield_max", "hardening_modulus",
+            "hardening_exponent", "thermal_softening", "spall_stress", "failure_strain",
+            "melt_temperature")}
+        self.mu = col["shear_modulus"]
+        self.kappa = col["bulk_modulus"]
+        self.props = col
+        x0 = particles.cell_x0[self.cells]
+        self.B = reference_gradients(x0)
+        self.V0 = hex_volumes(x0)
+        xc0 = particles.x[self.conn[:, 8]]
+        self.V0p = reference_pyramid_volumes(x0, xc0)
+        self.state = ElementState.intact(self.cells.size)
+        self.num_ghosts = particles.index_map.num_ghosts
+        self._xv = create_vector([(particles.index_map, 3)])
+        self._f = create_vector([(particles.index_map, 4)])
+        self.energy_local = 0.0
+        self.plastic_work = 0.0
+        self.damage_energy = 0.0
+
+    @property
+    def size_local(self) -> int:
+        """Number of owned strength elements."""
+        return int(self.cells.size)
+
+    # -- communication ------------------------------------------------------------------
+    def _ghosted(self, owned: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Owned rows (n, 3) plus ghost rows after a forward ghost update; collective."""
+        from petsc4py import PETSc
+
+        self._xv.getArray()[:] = owned.ravel()
+        self._xv.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        with self._xv.localForm() as loc:
+            return loc.getArray(readonly=True).reshape(-1, 3).copy()
+
+    def _reverse_add(self, local: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Sum owned + ghost rows (m, 4) onto owners; returns owned rows (n, 4); collective."""
+        from petsc4py import PETSc
+
+        with self._f.localForm() as loc:
+            loc.getArray()[:] = local.ravel()
+        self._f.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return self._f.getArray(readonly=True).reshape(-1, 4).copy()
+
+    # -- forces -------------------------------------------------------------------------
+    def _kinematics(self, xg: npt.NDArray[np.float64], *, tension: bool = True):
+        """Per element: shear and tension energies, corner and centre forces, S, J."""
+        x = xg[self.conn[:, :8]]
+        st = self.state
+        active = st.active
+        e2, f2, S, _ = shear_forces(x=x, B=self.B, V0=self.V0, mu=self.mu, d=st.d, Ep=st.Ep,
+                                    active=active)
+        if not tension:
+            return e2, S
+        xc = xg[self.conn[:, 8]]
+        e1, f1, f1c, J = tension_forces(x=x, xc=xc, V0p=self.V0p, kappa=self.kappa, D=st.D,
+                                        active=active)
+        return e1, e2, f1 + f2, f1c, S, J
+
+    def forces(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Element forces -d(U1 + U2)/dc on the owned particles (n, 3); collective.
+
+        Also sets :attr:`energy_local`, this rank's element stored energy [Mbar cm3].
+        """
+        xg = self._ghosted(x)
+        e1, e2, fcorner, fcentre, _, _ = self._kinematics(xg)
+        self.energy_local = float(e1.sum() + e2.sum())
+        local = np.zeros((xg.shape[0], 4))
+        force = np.zeros((xg.shape[0], 3))
+        _scatter_add(self.conn[:, :8].ravel(), fcorner.reshape(-1, 3), force)
+        _scatter_add(self.conn[:, 8], fcentre, force)
+        local[:, :3] = force
+        return self._reverse_add(local)[:, :3]
+
+    # -- once per step ------------------------------------------------------------------
+    def inelastic_update(self, x: npt.NDArray[np.float64], theta: npt.NDArray[np.float64]
+                         ) -> npt.NDArray[np.float64]:
+        """Plastic flow and damage at positions ``x``; returns released energy per owned
+        particle [Mbar cm3] (1/9 of each element's release to each of its particles).
+
+        Collective. ``theta`` are the owned particles' temperatures [kK] (for melting and
+        thermal softening: each element takes the mean of its 9 particles).
+        """
+        st, p = self.state, self.props
+        xg = self._ghosted(x)
+        thg = self._ghosted(np.repeat(theta[:, None], 3, axis=1))[:, 0]
+        e1, e2_before, _, _, S, J = self._kinematics(xg)
+        theta_e = thg[self.conn].mean(axis=1)
+        st.theta_h = np.maximum(st.theta_h, np.clip(theta_e / p["melt_temperature"], 0, 1))
+        y = yield_stress(eps_p=st.eps_p, strain_rate=0.0, theta_h=st.theta_h, d=st.d,
+                         Y0=p["yield_initial"], Ymax=p["yield_max"],
+                         beta0=p["hardening_modulus"], n=p["hardening_exponent"], beta1=0.0,
+                         beta2=p["thermal_softening"])
+        active = st.active
+        dep, _ = plastic_increment(S=S, Ep=st.Ep, Y=y, mu=self.mu, d=st.d)
+        dep[~active] = 0.0
+        st.Ep = st.Ep + dep
+        st.eps_p = st.eps_p + effective_plastic_strain_increment(dep)
+        e2, S = self._kinematics(xg, tension=False)
+        st.sigma_max = np.maximum(st.sigma_max, dmg.max_principal(S))
+        tens = mean_tensile_pressure(J=J, V0p=self.V0p, kappa=self.kappa, D=st.D)
+        st.p_max = np.maximum(st.p_max, tens)
+        dd = np.maximum(
+            dmg.fixed_steps_increment(history_max=st.sigma_max, threshold=p["spall_stress"],
+                                      n_f=DAMAGE_STEPS, damage=st.d),
+            dmg.fixed_steps_increment(history_max=st.eps_p, threshold=p["failure_strain"],
+                                      n_f=DAMAGE_STEPS, damage=st.d))
+        dD = dmg.fixed_steps_increment(history_max=st.p_max, threshold=p["spall_stress"],
+                                       n_f=DAMAGE_STEPS, damage=st.D)
+        melted = theta_e >= p["melt_temperature"]
+        d_old, D_old = st.d, st.D
+        st.d = np.where(melted, 1.0, st.d + dd * active)
+        st.D = np.where(melted, 1.0, st.D + dD * active)
+        failed = ~st.active
+        st.d[failed] = 1.0  # a failed element loses shear and tension together
+        st.D[failed] = 1.0
+        # U2 is proportional to (1 - d) and U1 to (1 - D) at fixed positions and Ep.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            keep2 = np.where(d_old < 1.0, (1.0 - st.d) / (1.0 - d_old), 0.0)
+            keep1 = np.where(D_old < 1.0, (1.0 - st.D) / (1.0 - D_old), 0.0)
+        released_plastic = np.maximum(e2_before - e2, 0.0)
+        released_damage = (1.0 - keep2) * e2 + (1.0 - keep1) * e1
+        self.plastic_work += float(released_plastic.sum())
+        self.damage_energy += float(released_damage.sum())
+        share = (released_plastic + released_damage) / 9.0
+        local = np.zeros((xg.shape[0], 4))
+        local[:, 3] = np.bincount(self.conn.ravel(), weights=np.repeat(share, 9),
+                                  minlength=xg.shape[0])
+        return self._reverse_add(local)[:, 3]
+
+    def totals(self) -> dict[str, float]:
+        """Global element counts and energies; collective."""
+        c = self.comm
+        return {
+            "elements": c.allreduce(self.size_local),
+            "failed_elements": c.allreduce(int(np.count_nonzero(~self.state.active))),
+            "plastic_work": c.allreduce(self.plastic_work),
+            "damage_energy": c.allreduce(self.damage_energy),
+        }
+
+    def wave_speed_squared_shear(self) -> npt.NDArray[np.float64]:
+        """Per owned particle, 4/3 mu / rho0 of its strength material (0 without) [cm2/us2]."""
+        out = np.zeros(self.particles.size_local)
+        owned = self.conn < self.particles.size_local
+        val = np.repeat((4.0 / 3.0 * self.mu)[:, None], 9, axis=1)
+        np.maximum.at(out, self.conn[owned], val[owned])
+        return out / self.particles.rho0
+
+    def effective_stress(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Eq 20's tau per owned element at positions x [Mbar]; collective."""
+        _, S = self._kinematics(self._ghosted(x), tension=False)
+        return effective_stress(S)
