@@ -1,9 +1,15 @@
 """The scene's active terms assembled into one right-hand side of Hamilton's equations.
 
-State per owned particle, blocked by 7: position c (3) [cm], momentum p (3) [g cm/us],
-total entropy S (1) [Mbar cm3/kK]. Rates (eq 31 and 28):
+State per owned particle, blocked by 7: position c (3) [cm], momentum p (3) [g cm/us], and
+the entropy variable X = exp(s / c_v) (1) [-], a monotone function of the total entropy
+S = m c_v ln X [Mbar cm3/kK]. Rates (eq 31 and 28):
 
     dc/dt = p / m,   dp/dt = -dU0/dc - f_visc,   dS/dt = (D - Q) / theta
+    <=>  dX/dt = (D - Q) / (m c_v theta_s(rho))      (theta = theta_s X)
+
+Why X and not S: with theta = theta_s exp(s/c_v), dS/dt = D/theta is stiff when a cold
+particle is suddenly heated (first contact at 10 km/s: one explicit step raised s by 12 c_v
+and the temperature by e^12); dX/dt is the same equation without the exponential.
 
 One evaluation (collective): Verlet check -> (rebuild halo and pairs) -> halo positions and
 velocities -> kernel density -> EOS -> halo of m P/rho^2, c, theta -> pair forces.
@@ -33,6 +39,8 @@ KERNEL_BETA = 3.0 / 8.0
 #: Verlet skin as a fraction of the kernel reach.
 SKIN_FRACTION = 0.25
 BLOCK = 7
+#: Floor of the entropy variable X = exp(s/c_v): conduction may cool a particle, never to 0 K.
+_X_MIN = 1e-300
 
 
 class InitialContact(ValueError):
@@ -114,7 +122,16 @@ class ParticleModel:
         y = np.zeros((self.size_local, BLOCK))
         y[:, :3] = self.particles.x
         y[:, 3:6] = self.particles.mass[:, None] * velocity
+        y[:, 6] = 1.0  # s = 0: the reference isentrope
         return y
+
+    def entropy(self, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Total entropy S = m c_v ln X of each owned particle [Mbar cm3/kK] (local)."""
+        return self.particles.mass * self.cv * np.log(np.maximum(y[:, 6], _X_MIN))
+
+    def entropy_variable(self, S: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """The state's X = exp(S / (m c_v)) for total entropies S (local)."""
+        return np.exp(S / (self.particles.mass * self.cv))
 
     # -- neighbour bookkeeping -----------------------------------------------------------
     def _needs_rebuild(self, x: npt.NDArray[np.float64]) -> bool:
@@ -208,7 +225,7 @@ class ParticleModel:
         kernels.kernel_density(self.pi, self.pj, self.r0, xl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                                rho)
         rho_o = np.ascontiguousarray(rho[:n])
-        s = y[:, 6] / m
+        s = self.cv * np.log(np.maximum(y[:, 6], _X_MIN))
         u, p, theta, c = (np.empty(n) for _ in range(4))
         eos_arrays(self.particles.material, rho_o, s, self.eos_params, self.eos_tables,
                    u, p, theta, c)
@@ -218,24 +235,25 @@ class ParticleModel:
         a_l, c_l, th_l = (np.ascontiguousarray(act[:, k]) for k in range(3))
         nl = xl.shape[0]
         force = np.zeros((nl, 3))
-        diss, heat, closing = np.zeros(nl), np.zeros(nl), np.zeros(nl)
+        diss, heat, closing, damping = (np.zeros(nl) for _ in range(4))
         d = self.dissipation
         kernels.pair_forces(self.pi, self.pj, self.r0, xl, vl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                             a_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic, d.conduction,
-                            force, diss, heat, closing)
+                            force, diss, heat, closing, damping)
         if self.elements is not None:
             force[:n] += self.elements.forces(x)
         self.fields = Fields(rho_o, p, theta, c, u)
         # Elements add the shear wave speed: c^2 + 4/3 mu / rho0.
         c_wave = np.sqrt(c * c + self._shear_c2) if self.elements is not None else c
         self.dt_stable = min(self.dt_stable, kernels.stable_step(
-            self.particles.h, self.particles.rho0, rho_o, c_wave, closing, d.linear,
+            self.particles.h, self.particles.rho0, rho_o, c_wave, closing, damping, d.linear,
             d.quadratic, n))
         self.evaluations += 1
         out = np.empty_like(y)
         out[:, :3] = v
         out[:, 3:6] = force[:n]
-        out[:, 6] = (diss[:n] - heat[:n]) / theta
+        theta_s = theta / np.maximum(y[:, 6], _X_MIN)
+        out[:, 6] = (diss[:n] - heat[:n]) / (m * self.cv * theta_s)
         return out
 
     def _check_finite(self, t: float, y: npt.NDArray[np.float64]) -> None:
@@ -282,7 +300,8 @@ class ParticleModel:
         m = self.particles.mass
         theta = self.fields.temperature
         out = y.copy()
-        out[:, 6] += m * self.cv * np.log1p(released / (m * self.cv * theta))
+        # X' = X (1 + de / (c_v theta)): the exact credit in the entropy variable.
+        out[:, 6] *= 1.0 + released / (m * self.cv * theta)
         return out
 
     def momentum(self, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:

@@ -52,7 +52,8 @@ def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho):
 
 @numba.njit(cache=True, error_model="numpy")
 def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
-                visc_linear, visc_quadratic, conduction, force, dissipation, heat, closing):
+                visc_linear, visc_quadratic, conduction, force, dissipation, heat, closing,
+                damping):
     """Conservative, viscous and conduction terms of every pair; local.
 
     Args (arrays of owned + halo particles unless noted):
@@ -67,6 +68,8 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
         dissipation: (n,) accumulates viscous dissipation rate [Mbar cm3/us].
         heat: (n,) accumulates conducted heat leaving the particle [Mbar cm3/us].
         closing: (n,) max approach speed over interacting neighbours [cm/us].
+        damping: (n,) accumulates the viscous rate sum_j coef_ij / m_i [1/us]; an explicit
+            step must stay below its inverse.
     """
     for p in range(pi.shape[0]):
         i, j = pi[p], pj[p]
@@ -116,6 +119,8 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
             hbar = 0.5 * (h[i] + h[j])
             cbar = 0.5 * (c[i] + c[j])
             coef = mbar / hbar * (visc_linear * cbar + visc_quadratic * speed)
+            damping[i] += coef / mass[i]
+            damping[j] += coef / mass[j]
             fx -= coef * wx
             fy -= coef * wy
             fz -= coef * wz
@@ -136,11 +141,13 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
 
 
 @numba.njit(cache=True, error_model="numpy")
-def stable_step(h, rho0, rho, c, closing, visc_linear, visc_quadratic, n_owned):
-    """Largest stable step over owned particles [us]: min l_i / (c_eff,i), before the CFL factor.
+def stable_step(h, rho0, rho, c, closing, damping, visc_linear, visc_quadratic, n_owned):
+    """Largest stable step over owned particles [us], before the CFL factor.
 
-    l_i = h_i (rho0_i/rho_i)^(1/3) is the compressed particle spacing; the effective speed adds
-    the neighbours' closing speed and the viscosity's own signal speed.
+    min over particles of l_i / c_eff,i and of 1 / damping_i: l_i = h_i (rho0_i/rho_i)^(1/3)
+    is the compressed spacing, c_eff adds the neighbours' closing speed and the viscosity's
+    signal speed; the viscous rate bound keeps the explicit viscosity from overshooting when a
+    particle has many compressing neighbours at once (first contact at meteoroid speeds).
     """
     dt = np.inf
     for i in range(n_owned):
@@ -148,6 +155,10 @@ def stable_step(h, rho0, rho, c, closing, visc_linear, visc_quadratic, n_owned):
         ceff = c[i] * (1.0 + visc_linear) + (1.0 + visc_quadratic) * closing[i]
         if ceff > 0.0:
             t = ell / ceff
+            if t < dt:
+                dt = t
+        if damping[i] > 0.0:
+            t = 1.0 / damping[i]
             if t < dt:
                 dt = t
     return dt

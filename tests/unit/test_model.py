@@ -22,7 +22,7 @@ def test_forces_are_the_exact_gradient_of_the_stored_energy():
     rng = np.random.default_rng(7 + comm.rank)
     centre = np.array([0, 0, 0.26])
     y[:, :3] = centre + 0.84 * (y[:, :3] - centre) + rng.normal(0, 2e-3, (ps.size_local, 3))
-    y[:, 6] = ps.mass * rng.uniform(0, 2e-3, ps.size_local)
+    y[:, 6] = model.entropy_variable(ps.mass * rng.uniform(0, 2e-3, ps.size_local))
 
     def energy(state):
         model.rates(0.0, state)
@@ -91,7 +91,7 @@ def test_dissipation_goes_to_entropy_and_total_entropy_grows():
     doc = plate_scene()
     doc["bodies"][1]["velocity"]["speed"] = "5 km/s"
     sim = set_up(comm, parse_scene(doc))
-    s0 = comm.allreduce(float(sim.integrator.state()[:, 6].sum()))
+    s0 = comm.allreduce(float(sim.model.entropy(sim.integrator.state()).sum()))
     run_steps(sim, 80)
-    s1 = comm.allreduce(float(sim.integrator.state()[:, 6].sum()))
+    s1 = comm.allreduce(float(sim.model.entropy(sim.integrator.state()).sum()))
     assert s0 == 0.0 and s1 > 0.0

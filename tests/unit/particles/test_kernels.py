@@ -99,10 +99,10 @@ def test_pair_forces_conserve_momentum_and_dissipate():
     rho, (pi, pj, r0) = density(b, x)
     a = rng.uniform(0.0, 1e-4, n)
     mass = np.full(n, 1e-3)
-    force, diss, heat, closing = np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(n)
+    force, diss, heat, closing, damping = np.zeros((n, 3)), *(np.zeros(n) for _ in range(4))
     kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, mass,
                         np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009),
-                        0.5, 1.0, 0.1, force, diss, heat, closing)
+                        0.5, 1.0, 0.1, force, diss, heat, closing, damping)
     scale = np.abs(force).sum()
     assert scale > 0
     np.testing.assert_allclose(force.sum(axis=0), 0.0, atol=1e-14 * scale)

@@ -1,0 +1,77 @@
+"""The element half inside the model: energy through plastic flow and failure, spall threshold.
+
+Runs serially and under mpirun (element forces on ghost corners go through the reverse
+scatter; the FD gradient test in test_model.py covers them with elements active).
+"""
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from hybrid_fx.scene import parse_scene
+from hybrid_fx.solvers.run import set_up
+from tests.conftest import plate_scene
+
+
+def energy_after(sim, t_end):
+    integ = sim.integrator
+    integ.evaluate()
+    e0 = sum(sim.model.energies(integ.state()))
+    integ.run_until(t_end)
+    integ.evaluate()
+    return e0, sum(sim.model.energies(integ.state()))
+
+
+def test_energy_kept_to_1e_3_through_plastic_flow_and_failure():
+    # Given two aluminium blocks colliding at 2 km/s (peak pressure ~ 17 GPa: plastic flow, and
+    # spall where the release waves meet), RK4 at CFL 0.1,
+    # Then H = T + U (with dissipation in entropy) is kept to 1e-3 while elements yield and
+    # fail (measured 1.4e-4 on one rank).
+    comm = MPI.COMM_WORLD
+    doc = plate_scene(scheme="4", cfl=0.1)
+    doc["bodies"][1]["velocity"]["speed"] = "2 km/s"
+    sim = set_up(comm, parse_scene(doc))
+    e0, e1 = energy_after(sim, 1.0)
+    totals = sim.model.elements.totals()
+    assert totals["plastic_work"] > 0 and totals["failed_elements"] > 0
+    assert abs(e1 - e0) / e0 < 1e-3
+
+
+def spall_run(speed):
+    doc = plate_scene()
+    flyer = doc["bodies"][1]
+    flyer["thickness"] = 0.2
+    flyer["center"] = [0, 0, 0.2 + 0.095 + 0.1]  # 0.095 cm gap: just beyond the kernel reach
+    flyer["velocity"]["speed"] = speed
+    sim = set_up(MPI.COMM_WORLD, parse_scene(doc))
+    v = float(sim.scene.bodies[1].velocity.speed)
+    sim.integrator.run_until(0.095 / v + 1.5)
+    state = sim.model.elements.state
+    p_max = MPI.COMM_WORLD.allreduce(float(state.p_max.max(initial=0.0)), op=MPI.MAX)
+    return sim.model.elements.totals(), p_max
+
+
+@pytest.mark.parametrize("speed", ["100 m/s", "1 km/s"])
+def test_elements_fail_exactly_where_tension_passed_the_spall_stress(speed):
+    # Given a thin flyer on a plate, When the reflected release puts the pyramids in tension,
+    # Then elements fail if and only if their tensile pressure passed aluminium's spall stress
+    # (1.2 GPa, Appendix B): not at 100 m/s (tension reaches ~0.26 GPa), yes at 1 km/s.
+    # The tension reached is about a third of the analytic rho0 Us V/2 at this coarse
+    # resolution (docs/elements.md), so the threshold speed is too high: a known deviation.
+    totals, p_max = spall_run(speed)
+    spall = 0.012
+    assert (totals["failed_elements"] > 0) == (p_max > spall)
+    assert (p_max > spall) == (speed == "1 km/s")
+
+
+def test_failed_elements_release_their_energy_to_entropy():
+    comm = MPI.COMM_WORLD
+    doc = plate_scene()
+    doc["bodies"][1]["velocity"]["speed"] = "2 km/s"
+    sim = set_up(comm, parse_scene(doc))
+    sim.integrator.run_until(1.0)
+    totals = sim.model.elements.totals()
+    state = sim.model.elements.state
+    failed = ~state.active
+    assert np.all(state.d[failed] == 1.0) and np.all(state.D[failed] == 1.0)
+    assert totals["damage_energy"] > 0
