@@ -118,7 +118,6 @@ class ElementTerms:
         xc0 = particles.x[self.conn[:, 8]]
         self.V0p = reference_pyramid_volumes(x0, xc0)
         self.state = ElementState.intact(self.cells.size)
-        self.num_ghosts = particles.index_map.num_ghosts
         self._xv = create_vector([(particles.index_map, 3)])
         self._f = create_vector([(particles.index_map, 4)])
         self.energy_local = 0.0
@@ -136,7 +135,8 @@ class ElementTerms:
         from petsc4py import PETSc
 
         self._xv.getArray()[:] = owned.ravel()
-        self._xv.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        self._xv.ghostUpdate(addv=PETSc.InsertMode.INSERT,  # type: ignore[arg-type]
+                            mode=PETSc.ScatterMode.FORWARD)  # type: ignore[arg-type]
         with self._xv.localForm() as loc:
             return loc.getArray(readonly=True).reshape(-1, 3).copy()
 
@@ -146,8 +146,9 @@ class ElementTerms:
 
         with self._f.localForm() as loc:
             loc.getArray()[:] = local.ravel()
-        self._f.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        return self._f.getArray(readonly=True).reshape(-1, 4).copy()
+        self._f.ghostUpdate(addv=PETSc.InsertMode.ADD,  # type: ignore[arg-type]
+                           mode=PETSc.ScatterMode.REVERSE)  # type: ignore[arg-type]
+        return np.array(self._f.getArray(readonly=True), dtype=np.float64).reshape(-1, 4)
 
     # -- forces -------------------------------------------------------------------------
     def _kinematics(self, xg: npt.NDArray[np.float64], *, tension: bool = True):
@@ -182,10 +183,10 @@ class ElementTerms:
     # -- once per step ------------------------------------------------------------------
     def inelastic_update(self, x: npt.NDArray[np.float64], theta: npt.NDArray[np.float64]
                          ) -> npt.NDArray[np.float64]:
-        """Plastic flow and damage at positions ``x``; returns released energy per owned
-        particle [Mbar cm3] (1/9 of each element's release to each of its particles).
+        """Plastic flow and damage at positions ``x``; the energy released per owned particle.
 
-        Collective. ``theta`` are the owned particles' temperatures [kK] (for melting and
+        Returns [Mbar cm3] per owned particle: 1/9 of each element's release to each of its
+        particles. Collective. ``theta`` are the owned particles' temperatures [kK] (for melting and
         thermal softening: each element takes the mean of its 9 particles).
         """
         st, p = self.state, self.props
