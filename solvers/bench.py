@@ -28,8 +28,12 @@ def _cells_for(particles: int) -> int:
     return n
 
 
-def worker(*, particles: int, steps: int) -> int:
-    """Run the timed steps on this MPI job and print one JSON line on rank 0; collective."""
+def worker(*, particles: int, steps: int, strength: bool = True) -> int:
+    """Run the timed steps on this MPI job and print one JSON line on rank 0; collective.
+
+    ``strength`` False times the particle terms alone (a hydrodynamic aluminium); True the
+    full hybrid model (hex shear, pyramid tension, plasticity and damage on every cell).
+    """
     import dolfinx.mesh
     import numpy as np
     from mpi4py import MPI
@@ -48,7 +52,8 @@ def worker(*, particles: int, steps: int) -> int:
     nc = mesh.topology.index_map(3).size_local
     ps = build_particles(comm, mesh, np.zeros(nc, np.int32),
                          body_material=np.zeros(1, np.int32), material_density=np.array([2.7]))
-    model = ParticleModel(comm, ps, [ALUMINIUM], dissipation=Dissipation(0.5, 1.0, 0.1))
+    model = ParticleModel(comm, ps, [ALUMINIUM], dissipation=Dissipation(0.5, 1.0, 0.1),
+                          strength=strength)
     y0 = model.initial_state(np.zeros((ps.size_local, 3)))
     y0[:, :3] *= COMPRESSION
     integ = Integrator(comm, model, y0, scheme="2a", cfl=0.3)
@@ -67,6 +72,7 @@ def worker(*, particles: int, steps: int) -> int:
     halo = comm.allreduce(model.max_halo, op=MPI.MAX)
     if comm.rank == 0:
         print(json.dumps({
+            "model": "hybrid" if strength else "particles",
             "ranks": comm.size, "particles": total, "steps": steps, "wall_s": wall,
             "particle_steps_per_s": total * steps / wall,
             "particle_steps_per_s_per_core": total * steps / wall / comm.size,
@@ -85,28 +91,30 @@ def _mpirun() -> str:
     return found
 
 
-def measure(*, particles: int, steps: int, ranks: list[int]) -> dict:
-    """Run the worker for each rank count and collect its figures."""
+def measure(*, particles: int, steps: int, ranks: list[int], models: list[str]) -> dict:
+    """Run the worker for each model and rank count and collect its figures."""
     rows = []
-    for r in ranks:
+    for model, r in ((m, r) for m in models for r in ranks):
         cmd = [_mpirun(), "-n", str(r), sys.executable, "-m", "hybrid_fx.solvers.cli", "bench",
-               "--worker", "--particles", str(particles), "--steps", str(steps)]
+               "--worker", "--particles", str(particles), "--steps", str(steps),
+               "--model", model]
         done = subprocess.run(cmd, capture_output=True, text=True, check=False,
                               env={**os.environ, "NUMBA_NUM_THREADS": "1"})
         if done.returncode != 0:
             raise RuntimeError(f"bench worker on {r} rank(s) failed:\n{done.stderr[-2000:]}")
         rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
     return {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]},
-            "command": f"hybrid-fx bench --particles {particles} --steps {steps}",
+            "command": f"hybrid-fx bench --particles {particles} --steps {steps} "
+                       f"--model {','.join(models)}",
             "results": rows}
 
 
 def table(results: dict) -> str:
     """A plain-text table of :func:`measure`'s results."""
-    lines = [f"{'ranks':>5} {'particles':>9} {'steps':>5} {'wall s':>7} "
+    lines = [f"{'model':>9} {'ranks':>5} {'particles':>9} {'steps':>5} {'wall s':>7} "
              f"{'p-steps/s':>11} {'per core':>11} {'B/particle':>10} {'halo':>7}"]
     for r in results["results"]:
-        lines.append(f"{r['ranks']:>5} {r['particles']:>9} {r['steps']:>5} {r['wall_s']:>7.2f} "
+        lines.append(f"{r['model']:>9} {r['ranks']:>5} {r['particles']:>9} {r['steps']:>5} {r['wall_s']:>7.2f} "
                      f"{r['particle_steps_per_s']:>11.3e} "
                      f"{r['particle_steps_per_s_per_core']:>11.3e} "
                      f"{r['memory_bytes_per_particle']:>10.0f} {r['halo_particles_max']:>7}")

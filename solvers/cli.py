@@ -41,6 +41,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--particles", type=int, default=100_000, help="lattice size (default 1e5)")
     b.add_argument("--steps", type=int, default=20, help="timed steps (default 20)")
     b.add_argument("--ranks", default="1,2", help="rank counts to measure (default 1,2)")
+    b.add_argument("--model", default="particles,hybrid",
+                   help="particles (hydrodynamic), hybrid (with element strength), or both")
     b.add_argument("--json", action="store_true", help="print JSON instead of a table")
     b.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     return p
@@ -114,10 +116,16 @@ def _run(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from hybrid_fx.solvers import bench
 
+    models = args.model.split(",")
+    if any(m not in ("particles", "hybrid") for m in models):
+        print(f"hybrid-fx: error: --model: expected particles and/or hybrid, given "
+              f"{args.model!r}", file=sys.stderr)
+        return EXIT_USER_ERROR
     if args.worker:
-        return bench.worker(particles=args.particles, steps=args.steps)
+        return bench.worker(particles=args.particles, steps=args.steps,
+                            strength=models == ["hybrid"])
     results = bench.measure(particles=args.particles, steps=args.steps,
-                            ranks=[int(r) for r in args.ranks.split(",")])
+                            ranks=[int(r) for r in args.ranks.split(",")], models=models)
     print(json.dumps(results, indent=2) if args.json else bench.table(results))
     return 0
 
