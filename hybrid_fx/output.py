@@ -67,17 +67,27 @@ def gather_sorted(comm: MPI.Comm, key: npt.NDArray[np.int64],
     return out
 
 
+#: DOLFINx hex vertex k -> XDMF/VTK hexahedron node order.
+VTK_HEX = np.array([0, 1, 3, 2, 4, 5, 7, 6])
+
+
 class ParticleSeries:
     """An XDMF temporal collection of particle point clouds, data in one HDF5 file.
+
+    With ``cells=True`` the series holds hexahedra instead: ``write`` then takes ``corners``
+    (n, 8, 3) in DOLFINx order in place of ``position``, and the other fields are cell data.
 
     Args:
         comm: Communicator of the particles.
         folder: Output folder (must exist).
         name: Base name of the ``.xdmf`` and ``.h5`` files.
+        cells: Hexahedra (elements) instead of points (particles).
     """
 
-    def __init__(self, comm: MPI.Comm, folder: Path, name: str = "particles"):
+    def __init__(self, comm: MPI.Comm, folder: Path, name: str = "particles", *,
+                 cells: bool = False):
         self.comm = comm
+        self.cells = cells
         self.xdmf = folder / f"{name}.xdmf"
         self.h5 = folder / f"{name}.h5"
         self._frames: list[tuple[float, int, dict[str, tuple[int, ...]]]] = []
@@ -101,8 +111,14 @@ class ParticleSeries:
             return
         import h5py
 
-        n = data["position"].shape[0]
-        data["vertex"] = np.arange(n, dtype=np.int64).reshape(n, 1)
+        if self.cells:
+            corners = data.pop("corners")
+            n = corners.shape[0]
+            data["position"] = corners[:, VTK_HEX].reshape(-1, 3)
+            data["vertex"] = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+        else:
+            n = data["position"].shape[0]
+            data["vertex"] = np.arange(n, dtype=np.int64).reshape(n, 1)
         k = len(self._frames)
         with h5py.File(self.h5, "a") as f:
             g = f.create_group(f"step_{k}")
@@ -110,25 +126,28 @@ class ParticleSeries:
             for name, arr in data.items():
                 g.create_dataset(name, data=arr)
         shapes = {name: arr.shape for name, arr in data.items()}
-        self._frames.append((t, int(data["position"].shape[0]), shapes))
+        self._frames.append((t, n, shapes))
         self._write_xdmf()
 
     def _write_xdmf(self) -> None:
         h5 = self.h5.name
+        topo, per, centre = (("Hexahedron", 8, "Cell") if self.cells else
+                             ("Polyvertex", 1, "Node"))
         lines = ['<?xml version="1.0" ?>', '<Xdmf Version="3.0">', "  <Domain>",
-                 '    <Grid Name="particles" GridType="Collection" CollectionType="Temporal">']
+                 f'    <Grid Name="{self.xdmf.stem}" GridType="Collection" '
+                 'CollectionType="Temporal">']
         for k, (t, n, shapes) in enumerate(self._frames):
             lines += [
                 f'      <Grid Name="step_{k}" GridType="Uniform">',
                 f'        <Time Value="{t:.17g}"/>',
-                f'        <Topology TopologyType="Polyvertex" NumberOfElements="{n}" '
-                'NodesPerElement="1">',
-                f'          <DataItem Dimensions="{n} 1" NumberType="Int" Precision="8" '
+                f'        <Topology TopologyType="{topo}" NumberOfElements="{n}" '
+                f'NodesPerElement="{per}">',
+                f'          <DataItem Dimensions="{n} {per}" NumberType="Int" Precision="8" '
                 f'Format="HDF">{h5}:/step_{k}/vertex</DataItem>',
                 "        </Topology>",
                 '        <Geometry GeometryType="XYZ">',
-                f'          <DataItem Dimensions="{n} 3" NumberType="Float" Precision="8" '
-                f'Format="HDF">{h5}:/step_{k}/position</DataItem>',
+                f'          <DataItem Dimensions="{n * per} 3" NumberType="Float" '
+                f'Precision="8" Format="HDF">{h5}:/step_{k}/position</DataItem>',
                 "        </Geometry>",
             ]
             for name, shape in shapes.items():
@@ -138,7 +157,8 @@ class ParticleSeries:
                 dims = " ".join(str(d) for d in shape)
                 ntype = "Int" if name in ("key", "material", "body") else "Float"
                 lines += [
-                    f'        <Attribute Name="{name}" AttributeType="{kind}" Center="Node">',
+                    f'        <Attribute Name="{name}" AttributeType="{kind}" '
+                    f'Center="{centre}">',
                     f'          <DataItem Dimensions="{dims}" NumberType="{ntype}" '
                     f'Precision="8" Format="HDF">{h5}:/step_{k}/{name}</DataItem>',
                     "        </Attribute>",
@@ -172,6 +192,29 @@ def particle_picture(path: Path, position: npt.NDArray[np.float64],
     plotter = pv.Plotter(off_screen=True, window_size=[1200, 900])
     plotter.add_mesh(cloud, scalars=label, point_size=3.0, render_points_as_spheres=False,
                      cmap="viridis")
+    plotter.view_vector(view_normal)  # type: ignore[call-arg, arg-type]
+    plotter.show_axes()  # type: ignore[call-arg]
+    plotter.screenshot(str(path))
+    plotter.close()
+
+
+def element_picture(path: Path, corners: npt.NDArray[np.float64],
+                    scalar: npt.NDArray[np.float64], *, label: str,
+                    view_normal: tuple[float, float, float] = (0.0, 1.0, 0.0)) -> None:
+    """Render hexahedra (n, 8, 3, DOLFINx order) coloured by a cell scalar to a PNG; local.
+
+    Like the report's element plots (Figures 1c-4c): only the elements passed are drawn.
+    """
+    import pyvista as pv
+
+    pv.OFF_SCREEN = True
+    n = corners.shape[0]
+    points = np.asarray(corners, dtype=float)[:, VTK_HEX].reshape(-1, 3)
+    conn = np.arange(8 * n).reshape(n, 8)
+    grid = pv.UnstructuredGrid({pv.CellType.HEXAHEDRON: conn}, points)
+    grid.cell_data[label] = np.asarray(scalar, dtype=float)
+    plotter = pv.Plotter(off_screen=True, window_size=[1200, 900])
+    plotter.add_mesh(grid, scalars=label, cmap="plasma", show_edges=False)
     plotter.view_vector(view_normal)  # type: ignore[call-arg, arg-type]
     plotter.show_axes()  # type: ignore[call-arg]
     plotter.screenshot(str(path))

@@ -58,6 +58,9 @@ class Integrator:
         ts.setTime(0.0)
         ts.setTimeStep(1.0)
         ts.setFromOptions()
+        # The options database is process-global: leave nothing behind for the next TS.
+        for k in ["ts_adapt_type", *(petsc_options or {})]:
+            opts.delValue(f"{PREFIX}{k}")
         ts.setSolution(self.x)
         ts.setUp()
         self.ts = ts

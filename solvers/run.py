@@ -117,10 +117,18 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     log.info("time integration: PETSc TS RK '%s', CFL %.3g, to %.4g us", integ.scheme,
              integ.cfl, scene.end_time)
     series = output.ParticleSeries(comm, out)
+    cells = (output.ParticleSeries(comm, out, "elements", cells=True)
+             if model.elements is not None else None)
+
+    def write_frame(y: np.ndarray) -> None:
+        series.write(integ.time, model.particles.key, frame_fields(sim, y))
+        if cells is not None and model.elements is not None:
+            cells.write(integ.time, *model.elements.frame(np.ascontiguousarray(y[:, :3])))
+
     y = integ.state()
     integ.evaluate()
     start = _totals(sim, y)
-    series.write(0.0, model.particles.key, frame_fields(sim, y))
+    write_frame(y)
     next_frame = scene.output_interval
     bar = _progress(comm, scene.end_time, enabled=progress)
     status, diagnosis = "completed", None
@@ -140,7 +148,7 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
             if integ.time >= target * (1 - 1e-12):
                 y = integ.state()
                 integ.evaluate()
-                series.write(integ.time, model.particles.key, frame_fields(sim, y))
+                write_frame(y)
                 next_frame += scene.output_interval
     except NumericalBlowUp as err:
         status, diagnosis = "diverged", str(err)
@@ -153,12 +161,12 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     if finished:
         integ.evaluate()
         if series.last_time < integ.time:
-            series.write(integ.time, model.particles.key, frame_fields(sim, y))
+            write_frame(y)
     end = _totals(sim, y) if finished else start
     summary = _summary(sim, start, end, n_global=n_global, solve_s=solve_s,
                        wall_s=time.perf_counter() - wall0, status=status, diagnosis=diagnosis)
     if finished:
-        _picture(comm, out, model.particles.key, frame_fields(sim, y))
+        _picture(sim, out, y)
     output.write_summary(comm, out / "summary.json", summary)
     log.info("done: %d steps, %.4g us in %.1f s; energy error %.3e, momentum error %.3e",
              summary["steps"], summary["sim_time_us"], summary["wall_s"],
@@ -210,13 +218,22 @@ def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int, solve_s:
     }
 
 
-def _picture(comm: MPI.Comm, out: Path, key: np.ndarray, fields: dict) -> None:
-    data = output.gather_sorted(comm, key, {"position": fields["position"],
-                                            "velocity": fields["velocity"]})
+def _picture(sim: Simulation, out: Path, y: np.ndarray) -> None:
+    comm, model = sim.model.comm, sim.model
+    fields = frame_fields(sim, y)
+    data = output.gather_sorted(comm, model.particles.key, {"position": fields["position"],
+                                                            "velocity": fields["velocity"]})
     if data is not None:
         speed = np.linalg.norm(data["velocity"], axis=1) * 10.0  # cm/us -> km/s
         output.particle_picture(out / "particles_final.png", data["position"], speed,
                                 label="speed [km/s]")
+    if model.elements is not None:
+        key, cells = model.elements.frame(np.ascontiguousarray(y[:, :3]))
+        data = output.gather_sorted(comm, key, {"corners": cells["corners"],
+                                                "plastic_strain": cells["plastic_strain"]})
+        if data is not None and data["corners"].shape[0] > 0:
+            output.element_picture(out / "elements_final.png", data["corners"],
+                                   data["plastic_strain"], label="plastic strain")
 
 
 def _progress(comm: MPI.Comm, total: float, *, enabled: bool):

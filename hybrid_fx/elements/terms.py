@@ -120,6 +120,7 @@ class ElementTerms:
         self.state = ElementState.intact(self.cells.size)
         self._xv = create_vector([(particles.index_map, 3)])
         self._f = create_vector([(particles.index_map, 4)])
+        self.temperature = np.full(self.cells.size, 0.298)  # element mean theta [kK]
         self.energy_local = 0.0
         self.plastic_work = 0.0
         self.damage_energy = 0.0
@@ -194,6 +195,7 @@ class ElementTerms:
         thg = self._ghosted(np.repeat(theta[:, None], 3, axis=1))[:, 0]
         e1, e2_before, _, _, S, J = self._kinematics(xg)
         theta_e = thg[self.conn].mean(axis=1)
+        self.temperature = theta_e
         st.theta_h = np.maximum(st.theta_h, np.clip(theta_e / p["melt_temperature"], 0, 1))
         y = yield_stress(eps_p=st.eps_p, strain_rate=0.0, theta_h=st.theta_h, d=st.d,
                          Y0=p["yield_initial"], Ymax=p["yield_max"],
@@ -235,6 +237,21 @@ class ElementTerms:
         local[:, 3] = np.bincount(self.conn.ravel(), weights=np.repeat(share, 9),
                                   minlength=xg.shape[0])
         return self._reverse_add(local)[:, 3]
+
+    def frame(self, x: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.int64], dict]:
+        """Keys and output fields of the intact elements at positions x; collective.
+
+        Returns the centre-particle keys and ``corners`` (n, 8, 3) [cm] in the current
+        configuration, with d, D, effective plastic strain and mean temperature [kK].
+        """
+        xg = self._ghosted(x)
+        keep = self.state.active
+        st = self.state
+        key = self.particles.key[self.conn[keep, 8]]
+        return key, {"corners": xg[self.conn[keep, :8]], "d": st.d[keep], "D": st.D[keep],
+                     "plastic_strain": st.eps_p[keep], "temperature": self.temperature[keep],
+                     "material": self.particles.material[self.conn[keep, 8]],
+                     "body": self.particles.body[self.conn[keep, 8]]}
 
     def totals(self) -> dict[str, float]:
         """Global element counts and energies; collective."""

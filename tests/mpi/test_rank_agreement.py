@@ -47,6 +47,11 @@ def hundred_steps(tmp_path_factory):
 def test_same_particles_and_mass_on_one_and_two_ranks(hundred_steps):
     (s1, f1), (s2, f2) = hundred_steps[1], hundred_steps[2]
     assert s1["particles"] == s2["particles"]
+    assert s1["elements"] == s2["elements"] > 0
+    # total mass against rho0 * analytic volume: the same number on both rank counts
+    assert s2["mass_vs_geometry_rel_error"] == pytest.approx(s1["mass_vs_geometry_rel_error"],
+                                                             abs=1e-14)
+    assert abs(s1["mass_vs_geometry_rel_error"]) < 1e-2
     assert np.array_equal(f1["key"], f2["key"])
     assert s2["ranks"] == 2 and s2["halo_particles"] > 0
 

@@ -95,3 +95,25 @@ def test_dissipation_goes_to_entropy_and_total_entropy_grows():
     run_steps(sim, 80)
     s1 = comm.allreduce(float(sim.model.entropy(sim.integrator.state()).sum()))
     assert s0 == 0.0 and s1 > 0.0
+
+
+def test_a_non_finite_state_stops_with_a_diagnosis_naming_the_particle():
+    from hybrid_fx.model import NumericalBlowUp
+
+    comm = MPI.COMM_WORLD
+    sim = set_up(comm, parse_scene(plate_scene()))
+    y = sim.integrator.state()
+    keys = np.concatenate(comm.allgather(sim.model.particles.key))
+    victim = int(np.sort(keys)[len(keys) // 2])
+    here = sim.model.particles.key == victim
+    y[here, 4] = np.nan
+    with pytest.raises(NumericalBlowUp, match=f"particle {victim} at t = 0.5"):
+        sim.model.rates(0.5, y)
+
+
+def test_petsc_options_choose_the_runge_kutta_scheme():
+    comm = MPI.COMM_WORLD
+    sim = set_up(comm, parse_scene(plate_scene()), petsc_options={"ts_rk_type": "3bs"})
+    assert sim.integrator.scheme == "3bs"
+    sim.integrator.step()
+    assert sim.integrator.steps == 1

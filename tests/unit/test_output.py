@@ -97,3 +97,23 @@ def test_a_scene_without_strength_builds_no_element_terms(comm, shared_tmp):
     summary = run(comm, parse_scene(doc), shared_tmp / "hydro", progress=False)
     assert summary["elements"] == 0
     assert not any("shear" in t or "tension" in t for t in summary["active_terms"])
+
+
+def test_element_series_holds_intact_hexes_with_damage_fields(short_run, comm):
+    out, summary = short_run
+    if comm.rank != 0:
+        return
+    with meshio.xdmf.TimeSeriesReader(out / "elements.xdmf") as reader:
+        points, cells = reader.read_points_cells()
+        assert cells[0].type == "hexahedron"
+        n = cells[0].data.shape[0]
+        assert n == summary["elements"] - summary["failed_elements"]
+        _, _, cell_data = reader.read_data(reader.num_steps - 1)
+    for name in ("d", "D", "plastic_strain", "temperature"):
+        assert cell_data[name][0].shape[0] <= n
+    # hexes are not inverted: VTK order gives positive volumes for the first frame
+    import pyvista as pv
+
+    grid = pv.UnstructuredGrid({pv.CellType.HEXAHEDRON: cells[0].data}, points)
+    assert np.all(grid.compute_cell_sizes()["Volume"] > 0)
+    assert (out / "elements_final.png").stat().st_size > 5_000
