@@ -114,7 +114,8 @@ def table(results: dict) -> str:
     lines = [f"{'model':>9} {'ranks':>5} {'particles':>9} {'steps':>5} {'wall s':>7} "
              f"{'p-steps/s':>11} {'per core':>11} {'B/particle':>10} {'halo':>7}"]
     for r in results["results"]:
-        lines.append(f"{r['model']:>9} {r['ranks']:>5} {r['particles']:>9} {r['steps']:>5} {r['wall_s']:>7.2f} "
+        lines.append(f"{r['model']:>9} {r['ranks']:>5} {r['particles']:>9} {r['steps']:>5} "
+                     f"{r['wall_s']:>7.2f} "
                      f"{r['particle_steps_per_s']:>11.3e} "
                      f"{r['particle_steps_per_s_per_core']:>11.3e} "
                      f"{r['memory_bytes_per_particle']:>10.0f} {r['halo_particles_max']:>7}")
