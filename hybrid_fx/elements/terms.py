@@ -202,12 +202,25 @@ class ElementTerms:
                          beta0=p["hardening_modulus"], n=p["hardening_exponent"], beta1=0.0,
                          beta2=p["thermal_softening"])
         active = st.active
-        dep, _ = plastic_increment(S=S, Ep=st.Ep, Y=y, mu=self.mu, d=st.d)
-        dep[~active] = 0.0
-        st.Ep = st.Ep + dep
-        st.eps_p = st.eps_p + effective_plastic_strain_increment(dep)
-        e2, S = self._kinematics(xg, tension=False)
-        st.sigma_max = np.maximum(st.sigma_max, dmg.max_principal(S))
+        # Only yielding elements flow; only they need the flow rule and a new shear energy.
+        flowing = np.flatnonzero(active & (effective_stress(S) > y))
+        e2 = e2_before.copy()
+        if flowing.size:
+            dep, _ = plastic_increment(S=S[flowing], Ep=st.Ep[flowing], Y=y[flowing],
+                                       mu=self.mu[flowing], d=st.d[flowing])
+            st.Ep[flowing] += dep
+            st.eps_p[flowing] += effective_plastic_strain_increment(dep)
+            e2f, _, S_f, _ = shear_forces(
+                x=xg[self.conn[flowing, :8]], B=self.B[flowing], V0=self.V0[flowing],
+                mu=self.mu[flowing], d=st.d[flowing], Ep=st.Ep[flowing],
+                active=active[flowing])
+            e2[flowing] = e2f
+            S[flowing] = S_f
+        # The largest eigenvalue of S is at most its Frobenius norm sqrt(2) tau: elements
+        # below the spall stress by that bound cannot pass the criterion this step.
+        near = np.flatnonzero(np.sqrt(2.0) * effective_stress(S) > p["spall_stress"])
+        if near.size:
+            st.sigma_max[near] = np.maximum(st.sigma_max[near], dmg.max_principal(S[near]))
         tens = mean_tensile_pressure(J=J, V0p=self.V0p, kappa=self.kappa, D=st.D)
         st.p_max = np.maximum(st.p_max, tens)
         dd = np.maximum(
