@@ -19,6 +19,14 @@ from hybrid_fx.units import Dimension
 ROOM_TEMPERATURE = 0.298
 
 
+class DamageLaw(Enum):
+    """How a material's normal damage D grows once its tension passes the spall stress."""
+
+    STEPS = "steps"  # eq 24: 1/n_f per step after the historical maximum passed
+    RATE = "rate"  # eq 25: dD/dt = c_s / h_p while in tension beyond it
+    LIMIT = "limit"  # eq 26: just enough damage to bring the tension back to it
+
+
 class EOSKind(Enum):
     """Which reference curve a material's EOS uses."""
 
@@ -48,6 +56,8 @@ class Material:
         spall_stress: [Mbar].
         failure_strain: effective plastic failure strain [-].
         source: Where the numbers come from.
+        damage_law: Normal-damage law (eq 24, 25 or 26).
+        damage_steps: n_f of eqs 23-24, steps from meeting a criterion to failure [-].
     """
 
     name: str
@@ -67,6 +77,8 @@ class Material:
     spall_stress: float
     failure_strain: float
     source: str
+    damage_law: DamageLaw = DamageLaw.STEPS
+    damage_steps: float = 10.0
 
     @property
     def bulk_sound_speed(self) -> float:
@@ -100,10 +112,13 @@ FIELD_DIMENSIONS: dict[str, Dimension] = {
     "thermal_softening": Dimension.DIMENSIONLESS,
     "spall_stress": Dimension.PRESSURE,
     "failure_strain": Dimension.DIMENSIONLESS,
+    "damage_steps": Dimension.DIMENSIONLESS,
 }
 #: Fields that must be strictly positive; the others must be >= 0.
-POSITIVE_FIELDS = {"density", "bulk_modulus", "specific_heat", "melt_temperature"}
-assert set(FIELD_DIMENSIONS) == {f.name for f in fields(Material)} - {"name", "eos", "source"}
+POSITIVE_FIELDS = {"density", "bulk_modulus", "specific_heat", "melt_temperature",
+                   "damage_steps"}
+assert set(FIELD_DIMENSIONS) == {f.name for f in fields(Material)} - {
+    "name", "eos", "source", "damage_law"}
 
 _APPENDIX_B = "report Appendix B"
 
@@ -141,7 +156,7 @@ LIBRARY: dict[str, Material] = {m.name: m for m in (ALUMINIUM, NEXTEL, KEVLAR)}
 LIBRARY["aluminum"] = ALUMINIUM  # US spelling, as in the report
 
 
-def derive(base: Material, *, name: str, **overrides: float) -> Material:
+def derive(base: Material, *, name: str, **overrides: object) -> Material:
     """A copy of ``base`` with some fields replaced (values already in internal units)."""
     changes: dict[str, object] = {"name": name, **overrides,
                                   "source": f"{base.source}; overridden: {sorted(overrides)}"}

@@ -285,7 +285,8 @@ class ParticleModel:
         return (self.comm.allreduce(kinetic, op=MPI.SUM),
                 self.comm.allreduce(internal, op=MPI.SUM))
 
-    def after_step(self, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64] | None:
+    def after_step(self, y: npt.NDArray[np.float64], dt: float
+                   ) -> npt.NDArray[np.float64] | None:
         """Once-per-step element updates (plastic flow, damage); the new state or None.
 
         The stored energy they release goes to the particles' entropy exactly:
@@ -296,7 +297,7 @@ class ParticleModel:
             return None
         assert self.fields is not None
         released = self.elements.inelastic_update(np.ascontiguousarray(y[:, :3]),
-                                                  self.fields.temperature)
+                                                  self.fields.temperature, dt)
         m = self.particles.mass
         theta = self.fields.temperature
         out = y.copy()

@@ -16,7 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from hybrid_fx.materials import FIELD_DIMENSIONS, LIBRARY, POSITIVE_FIELDS, Material, derive
+from hybrid_fx.materials import (
+    FIELD_DIMENSIONS,
+    LIBRARY,
+    POSITIVE_FIELDS,
+    DamageLaw,
+    Material,
+    derive,
+)
 from hybrid_fx.units import Dimension, UnitError, parse_quantity
 
 
@@ -221,17 +228,26 @@ def _materials(r: _Reader, data: Any) -> dict[str, Material]:
     r.table(data, "materials", set(data) if isinstance(data, dict) else set(), set())
     for name, spec in data.items():
         path = f"materials.{name}"
-        r.table(spec, path, {"base", *FIELD_DIMENSIONS}, {"base"})
+        r.table(spec, path, {"base", "damage_law", *FIELD_DIMENSIONS}, {"base"})
         base = r.string(spec["base"], f"{path}.base")
         if base not in LIBRARY:
             raise r.fail(f"{path}.base", f"a library material {sorted(LIBRARY)}", base)
-        overrides = {}
+        overrides: dict[str, object] = {}
         for key, value in spec.items():
             if key == "base":
+                continue
+            if key == "damage_law":
+                laws = [law.value for law in DamageLaw]
+                if value not in laws:
+                    raise r.fail(f"{path}.damage_law", f"one of {laws}", value)
+                overrides[key] = DamageLaw(value)
                 continue
             overrides[key] = r.quantity(value, f"{path}.{key}", FIELD_DIMENSIONS[key],
                                         positive=key in POSITIVE_FIELDS, nonnegative=
                                         key not in POSITIVE_FIELDS)
+        if overrides.get("damage_steps", 1.0) < 1.0:  # type: ignore[operator]
+            raise r.fail(f"{path}.damage_steps", "a number of steps >= 1",
+                         spec["damage_steps"])
         out[name] = derive(LIBRARY[base], name=name, **overrides)
     return out
 

@@ -115,7 +115,7 @@ class Integrator:
             if err is not None:
                 raise err from None
             raise
-        updated = self.model.after_step(self.state())
+        updated = self.model.after_step(self.state(), dt)
         if updated is not None:
             self.x.getArray()[:] = updated.ravel()
         return dt

@@ -43,8 +43,12 @@ class Simulation:
             terms.append("numerical conduction eq 30")
         if self.model.elements is not None:
             strong = sorted(n for n in self.material_names if mats[n].shear_modulus > 0)
+            law_eq = {"steps": "eq 24", "rate": "eq 25", "limit": "eq 26"}
+            laws = sorted(f"{law.value} ({law_eq[law.value]})"
+                          for law in self.model.elements.laws)
             terms += [f"hex shear eq 12 ({', '.join(strong)})", "pyramid tension eq 11",
-                      "plasticity eqs 16-22", "damage eqs 23-24 (fixed steps) and melting"]
+                      "plasticity eqs 16-22", "deviatoric damage eq 23 and melting",
+                      f"normal damage: {', '.join(laws)}"]
         return terms
 
 

@@ -35,11 +35,8 @@ from hybrid_fx.elements.pyramid import (
     tension_forces,
 )
 from hybrid_fx.geometry.mesh import hex_volumes
-from hybrid_fx.materials import Material
+from hybrid_fx.materials import DamageLaw, Material
 from hybrid_fx.particles.lattice import ParticleSet
-
-#: Steps from meeting a failure criterion to complete loss of cohesion (eq 23-24's n_f).
-DAMAGE_STEPS = 10
 
 
 @numba.njit(cache=True)
@@ -48,6 +45,13 @@ def _scatter_add(index, values, out):
     for k in range(index.shape[0]):
         for c in range(values.shape[1]):
             out[index[k], c] += values[k, c]
+
+
+def _steps(*, history_max, threshold, n_f, damage):
+    """Eq 23-24 fixed-steps increment with a per-element n_f (rounded to whole steps)."""
+    met = np.asarray(history_max) > np.asarray(threshold)
+    return np.minimum(np.where(met, 1.0 / np.maximum(np.round(n_f), 1.0), 0.0),
+                      1.0 - np.clip(damage, 0.0, 1.0))
 
 
 @dataclass
@@ -108,7 +112,12 @@ class ElementTerms:
         col = {f: np.array([getattr(m, f) for m in materials])[mats] for f in (
             "shear_modulus", "bulk_modulus", "yield_initial", "yield_max", "hardening_modulus",
             "hardening_exponent", "thermal_softening", "spall_stress", "failure_strain",
-            "melt_temperature")}
+            "melt_temperature", "damage_steps")}
+        self.law = np.array([list(DamageLaw).index(m.damage_law) for m in materials])[mats]
+        #: Normal-damage laws some element uses (on any rank): only those are evaluated.
+        used = set(comm.allreduce([int(k) for k in np.unique(self.law)]))
+        self.laws = {list(DamageLaw)[k] for k in sorted(used)}
+        self.h = particles.h[self.conn[:, 8]]
         self.mu = col["shear_modulus"]
         self.kappa = col["bulk_modulus"]
         self.props = col
@@ -182,13 +191,14 @@ class ElementTerms:
         return self._reverse_add(local)[:, :3]
 
     # -- once per step ------------------------------------------------------------------
-    def inelastic_update(self, x: npt.NDArray[np.float64], theta: npt.NDArray[np.float64]
-                         ) -> npt.NDArray[np.float64]:
+    def inelastic_update(self, x: npt.NDArray[np.float64], theta: npt.NDArray[np.float64],
+                         dt: float) -> npt.NDArray[np.float64]:
         """Plastic flow and damage at positions ``x``; the energy released per owned particle.
 
         Returns [Mbar cm3] per owned particle: 1/9 of each element's release to each of its
-        particles. Collective. ``theta`` are the owned particles' temperatures [kK] (for melting and
-        thermal softening: each element takes the mean of its 9 particles).
+        particles. Collective. ``theta`` are the owned particles' temperatures [kK] (for
+        melting and thermal softening: each element takes the mean of its 9 particles);
+        ``dt`` is the step just taken [us] (for the rate law, eq 25).
         """
         st, p = self.state, self.props
         xg = self._ghosted(x)
@@ -223,13 +233,23 @@ class ElementTerms:
             st.sigma_max[near] = np.maximum(st.sigma_max[near], dmg.max_principal(S[near]))
         tens = mean_tensile_pressure(J=J, V0p=self.V0p, kappa=self.kappa, D=st.D)
         st.p_max = np.maximum(st.p_max, tens)
+        n_f = p["damage_steps"]
         dd = np.maximum(
-            dmg.fixed_steps_increment(history_max=st.sigma_max, threshold=p["spall_stress"],
-                                      n_f=DAMAGE_STEPS, damage=st.d),
-            dmg.fixed_steps_increment(history_max=st.eps_p, threshold=p["failure_strain"],
-                                      n_f=DAMAGE_STEPS, damage=st.d))
-        dD = dmg.fixed_steps_increment(history_max=st.p_max, threshold=p["spall_stress"],
-                                       n_f=DAMAGE_STEPS, damage=st.D)
+            _steps(history_max=st.sigma_max, threshold=p["spall_stress"], n_f=n_f, damage=st.d),
+            _steps(history_max=st.eps_p, threshold=p["failure_strain"], n_f=n_f, damage=st.d))
+        dD = np.zeros_like(st.D)
+        for law in self.laws:
+            sel = self.law == list(DamageLaw).index(law)
+            if law is DamageLaw.STEPS:
+                inc = _steps(history_max=st.p_max, threshold=p["spall_stress"], n_f=n_f,
+                             damage=st.D)
+            elif law is DamageLaw.RATE:
+                c_s = np.sqrt(self.kappa / self.particles.rho0[self.conn[:, 8]])
+                inc = dmg.rate_form_increment(P=tens, Pc=p["spall_stress"], c_s=c_s, h=self.h,
+                                              dt=dt, D=st.D)
+            else:
+                inc = dmg.limiting_increment(P=tens, Pc=p["spall_stress"], D=st.D)
+            dD[sel] = inc[sel]
         melted = theta_e >= p["melt_temperature"]
         d_old, D_old = st.d, st.D
         st.d = np.where(melted, 1.0, st.d + dd * active)

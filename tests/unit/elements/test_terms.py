@@ -75,3 +75,30 @@ def test_failed_elements_release_their_energy_to_entropy():
     failed = ~state.active
     assert np.all(state.d[failed] == 1.0) and np.all(state.D[failed] == 1.0)
     assert totals["damage_energy"] > 0
+
+
+@pytest.mark.parametrize("law", ["steps", "rate", "limit"])
+def test_each_material_uses_its_own_damage_law_and_only_that_one_is_evaluated(law):
+    comm = MPI.COMM_WORLD
+    doc = plate_scene()
+    doc["materials"] = {"al": {"base": "aluminium", "damage_law": law, "damage_steps": 5}}
+    for body in doc["bodies"]:
+        body["material"] = "al"
+    doc["bodies"][1]["velocity"]["speed"] = "1 km/s"
+    sim = set_up(comm, parse_scene(doc))
+    assert {x.value for x in sim.model.elements.laws} == {law}
+    assert any(f"normal damage: {law}" in t for t in sim.active_terms())
+    sim.integrator.run_until(0.12 / 0.1 + 1.5)  # gap 1.2 mm closes at 1 km/s, then release
+    state = sim.model.elements.state
+    assert np.all((state.D >= 0) & (state.D <= 1))
+    damaged = comm.allreduce(int(np.count_nonzero(state.D > 0)))
+    assert damaged > 0  # 1 km/s passes the spall stress under every law
+
+
+def test_bad_damage_law_is_a_scene_error():
+    from hybrid_fx.scene import SceneError
+
+    doc = plate_scene()
+    doc["materials"] = {"al": {"base": "aluminium", "damage_law": "sometimes"}}
+    with pytest.raises(SceneError, match="materials.al.damage_law"):
+        parse_scene(doc)
