@@ -147,6 +147,8 @@ class ParticleModel:
         static = [ps.mass, ps.rho0, ps.h, ps.nhat, self.cv]
         self._lf = np.concatenate([np.column_stack(static),
                                    h.exchange(np.column_stack(static))])
+        # Contiguous columns for the kernels, made once per rebuild, not once per evaluation.
+        self._columns = tuple(np.ascontiguousarray(self._lf[:, k]) for k in range(5))
         ints = np.column_stack([ps.kind.astype(np.int64), ps.key, ps.material.astype(np.int64),
                                 ps.body.astype(np.int64)])
         self._li = np.concatenate([ints, h.exchange(ints)])
@@ -215,12 +217,15 @@ class ParticleModel:
         self._check_finite(t, y)
         if self._needs_rebuild(x):
             self._rebuild(x)
-        xv = np.concatenate([np.column_stack([x, v]), self.halo.exchange(np.column_stack([x, v]))])
-        xl, vl = np.ascontiguousarray(xv[:, :3]), np.ascontiguousarray(xv[:, 3:])
+        if self.comm.size > 1:
+            xv = np.column_stack([x, v])
+            xv = np.concatenate([xv, self.halo.exchange(xv)])
+            xl, vl = np.ascontiguousarray(xv[:, :3]), np.ascontiguousarray(xv[:, 3:])
+        else:  # no halo: skip the copies
+            xl, vl = x, np.ascontiguousarray(v)
         if self._need_pairs:
             self._pairs(xl)
-        lf = self._lf
-        mass_l, rho0_l, h_l, nhat_l, cv_l = (np.ascontiguousarray(lf[:, k]) for k in range(5))
+        mass_l, rho0_l, h_l, nhat_l, cv_l = self._columns
         rho = rho0_l.copy()
         kernels.kernel_density(self.pi, self.pj, self.r0, xl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                                rho)
@@ -230,9 +235,12 @@ class ParticleModel:
         eos_arrays(self.particles.material, rho_o, s, self.eos_params, self.eos_tables,
                    u, p, theta, c)
         a = m * p / rho_o**2
-        act = np.column_stack([a, c, theta])
-        act = np.concatenate([act, self.halo.exchange(act)])
-        a_l, c_l, th_l = (np.ascontiguousarray(act[:, k]) for k in range(3))
+        if self.comm.size > 1:
+            act = np.column_stack([a, c, theta])
+            act = np.concatenate([act, self.halo.exchange(act)])
+            a_l, c_l, th_l = (np.ascontiguousarray(act[:, k]) for k in range(3))
+        else:
+            a_l, c_l, th_l = a, c, theta
         nl = xl.shape[0]
         force = np.zeros((nl, 3))
         diss, heat, closing, damping = (np.zeros(nl) for _ in range(4))

@@ -22,7 +22,7 @@ import numpy.typing as npt
 from mpi4py import MPI
 
 from hybrid_fx.elements import damage as dmg
-from hybrid_fx.elements.hexahedron import reference_gradients, shear_forces
+from hybrid_fx.elements.hexahedron import reference_gradients, shear_forces, shear_kernel
 from hybrid_fx.elements.plasticity import (
     effective_plastic_strain_increment,
     effective_stress,
@@ -32,11 +32,22 @@ from hybrid_fx.elements.plasticity import (
 from hybrid_fx.elements.pyramid import (
     mean_tensile_pressure,
     reference_pyramid_volumes,
-    tension_forces,
+    tension_kernel,
 )
 from hybrid_fx.geometry.mesh import hex_volumes
 from hybrid_fx.materials import DamageLaw, Material
 from hybrid_fx.particles.lattice import ParticleSet
+
+
+@numba.njit(cache=True)
+def _gather_corners(xg, conn, x, xc):
+    """x[e, k] = xg[conn[e, k]] for the 8 corners, xc[e] = xg[conn[e, 8]]; local."""
+    for e in range(conn.shape[0]):
+        for k in range(8):
+            for c in range(3):
+                x[e, k, c] = xg[conn[e, k], c]
+        for c in range(3):
+            xc[e, c] = xg[conn[e, 8], c]
 
 
 @numba.njit(cache=True)
@@ -162,18 +173,25 @@ class ElementTerms:
 
     # -- forces -------------------------------------------------------------------------
     def _kinematics(self, xg: npt.NDArray[np.float64], *, tension: bool = True):
-        """Per element: shear and tension energies, corner and centre forces, S, J."""
-        x = xg[self.conn[:, :8]]
+        """Per element: shear and tension energies, corner and centre forces, S, J.
+
+        Calls the compiled kernels directly on buffers kept between calls (this is the hot
+        path: twice per step and once more per step for the inelastic update).
+        """
+        n = self.size_local
+        if not hasattr(self, "_buf"):
+            self._buf = {"x": np.empty((n, 8, 3)), "xc": np.empty((n, 3))}
+        x, xc = self._buf["x"], self._buf["xc"]
+        _gather_corners(np.ascontiguousarray(xg), self.conn, x, xc)
         st = self.state
         active = st.active
-        e2, f2, S, _ = shear_forces(x=x, B=self.B, V0=self.V0, mu=self.mu, d=st.d, Ep=st.Ep,
-                                    active=active)
+        e2, f, S, F = np.zeros(n), np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
+        shear_kernel(x, self.B, self.V0, self.mu, st.d, st.Ep, active, e2, f, S, F)
         if not tension:
             return e2, S
-        xc = xg[self.conn[:, 8]]
-        e1, f1, f1c, J = tension_forces(x=x, xc=xc, V0p=self.V0p, kappa=self.kappa, D=st.D,
-                                        active=active)
-        return e1, e2, f1 + f2, f1c, S, J
+        e1, fc, J = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 6))
+        tension_kernel(x, xc, self.V0p, self.kappa, st.D, active, e1, f, fc, J)
+        return e1, e2, f, fc, S, J
 
     def forces(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Element forces -d(U1 + U2)/dc on the owned particles (n, 3); collective.
