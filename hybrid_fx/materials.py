@@ -58,6 +58,8 @@ class Material:
         source: Where the numbers come from.
         damage_law: Normal-damage law (eq 24, 25 or 26).
         damage_steps: n_f of eqs 23-24, steps from meeting a criterion to failure [-].
+        strain_rate_hardening: beta1 of eq 21 [Mbar us]; 0 (Appendix B gives none) skips the
+            strain-rate computation altogether.
     """
 
     name: str
@@ -79,6 +81,7 @@ class Material:
     source: str
     damage_law: DamageLaw = DamageLaw.STEPS
     damage_steps: float = 10.0
+    strain_rate_hardening: float = 0.0
 
     @property
     def bulk_sound_speed(self) -> float:
@@ -113,6 +116,7 @@ FIELD_DIMENSIONS: dict[str, Dimension] = {
     "spall_stress": Dimension.PRESSURE,
     "failure_strain": Dimension.DIMENSIONLESS,
     "damage_steps": Dimension.DIMENSIONLESS,
+    "strain_rate_hardening": Dimension.DIMENSIONLESS,  # bare number in Mbar us
 }
 #: Fields that must be strictly positive; the others must be >= 0.
 POSITIVE_FIELDS = {"density", "bulk_modulus", "specific_heat", "melt_temperature",

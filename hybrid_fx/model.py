@@ -304,8 +304,9 @@ class ParticleModel:
         if self.elements is None:
             return None
         assert self.fields is not None
-        released = self.elements.inelastic_update(np.ascontiguousarray(y[:, :3]),
-                                                  self.fields.temperature, dt)
+        released = self.elements.inelastic_update(
+            np.ascontiguousarray(y[:, :3]), self.fields.temperature, dt,
+            v=y[:, 3:6] / self.particles.mass[:, None])
         m = self.particles.mass
         theta = self.fields.temperature
         out = y.copy()

@@ -123,7 +123,9 @@ class ElementTerms:
         col = {f: np.array([getattr(m, f) for m in materials])[mats] for f in (
             "shear_modulus", "bulk_modulus", "yield_initial", "yield_max", "hardening_modulus",
             "hardening_exponent", "thermal_softening", "spall_stress", "failure_strain",
-            "melt_temperature", "damage_steps")}
+            "melt_temperature", "damage_steps", "strain_rate_hardening")}
+        self.rate_dependent = bool(comm.allreduce(
+            int(np.any(col["strain_rate_hardening"] > 0)), op=MPI.MAX))
         self.law = np.array([list(DamageLaw).index(m.damage_law) for m in materials])[mats]
         #: Normal-damage laws some element uses (on any rank): only those are evaluated.
         used = set(comm.allreduce([int(k) for k in np.unique(self.law)]))
@@ -209,14 +211,32 @@ class ElementTerms:
         return self._reverse_add(local)[:, :3]
 
     # -- once per step ------------------------------------------------------------------
+    def strain_rate(self, x: npt.NDArray[np.float64], v: npt.NDArray[np.float64]
+                    ) -> npt.NDArray[np.float64]:
+        """Effective strain rate sqrt(2/3 D':D') per element [1/us]; collective.
+
+        D is the symmetric part of the velocity gradient L = (sum_k v_k (x) B_k) F^-1 at the
+        centroid, D' its deviator.
+        """
+        xg, vg = self._ghosted(x), self._ghosted(v)
+        xe, ve = xg[self.conn[:, :8]], vg[self.conn[:, :8]]
+        f = np.einsum("eki,ekj->eij", xe, self.B)
+        fdot = np.einsum("eki,ekj->eij", ve, self.B)
+        L = fdot @ np.linalg.inv(f)
+        D = 0.5 * (L + np.swapaxes(L, 1, 2))
+        dev = D - np.trace(D, axis1=1, axis2=2)[:, None, None] * np.eye(3) / 3.0
+        return np.sqrt(2.0 / 3.0 * np.einsum("eij,eij->e", dev, dev))
+
     def inelastic_update(self, x: npt.NDArray[np.float64], theta: npt.NDArray[np.float64],
-                         dt: float) -> npt.NDArray[np.float64]:
+                         dt: float, v: npt.NDArray[np.float64] | None = None
+                         ) -> npt.NDArray[np.float64]:
         """Plastic flow and damage at positions ``x``; the energy released per owned particle.
 
         Returns [Mbar cm3] per owned particle: 1/9 of each element's release to each of its
         particles. Collective. ``theta`` are the owned particles' temperatures [kK] (for
         melting and thermal softening: each element takes the mean of its 9 particles);
-        ``dt`` is the step just taken [us] (for the rate law, eq 25).
+        ``dt`` is the step just taken [us] (for the rate law, eq 25); ``v`` the owned
+        particles' velocities [cm/us], needed only by a rate-dependent yield stress.
         """
         st, p = self.state, self.props
         xg = self._ghosted(x)
@@ -225,10 +245,12 @@ class ElementTerms:
         theta_e = thg[self.conn].mean(axis=1)
         self.temperature = theta_e
         st.theta_h = np.maximum(st.theta_h, np.clip(theta_e / p["melt_temperature"], 0, 1))
-        y = yield_stress(eps_p=st.eps_p, strain_rate=0.0, theta_h=st.theta_h, d=st.d,
+        rate = (self.strain_rate(x, v) if self.rate_dependent and v is not None
+                else np.zeros(self.size_local))
+        y = yield_stress(eps_p=st.eps_p, strain_rate=rate, theta_h=st.theta_h, d=st.d,
                          Y0=p["yield_initial"], Ymax=p["yield_max"],
-                         beta0=p["hardening_modulus"], n=p["hardening_exponent"], beta1=0.0,
-                         beta2=p["thermal_softening"])
+                         beta0=p["hardening_modulus"], n=p["hardening_exponent"],
+                         beta1=p["strain_rate_hardening"], beta2=p["thermal_softening"])
         active = st.active
         # Only yielding elements flow; only they need the flow rule and a new shear energy.
         flowing = np.flatnonzero(active & (effective_stress(S) > y))

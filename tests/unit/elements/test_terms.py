@@ -102,3 +102,24 @@ def test_bad_damage_law_is_a_scene_error():
     doc["materials"] = {"al": {"base": "aluminium", "damage_law": "sometimes"}}
     with pytest.raises(SceneError, match="materials.al.damage_law"):
         parse_scene(doc)
+
+
+def test_strain_rate_of_a_uniform_shear_flow():
+    # Given a material with beta1 > 0 (which turns the strain-rate computation on) and every
+    # particle moving with v = (gamma_dot z, 0, 0), Then each element's effective strain rate
+    # is sqrt(2/3 D':D') = gamma_dot / sqrt(3) (D_xz = gamma_dot / 2). Eq 21's use of it is
+    # tested in test_plasticity.py.
+    comm = MPI.COMM_WORLD
+    doc = plate_scene()
+    doc["materials"] = {"al": {"base": "aluminium", "strain_rate_hardening": 1e-4}}
+    for body in doc["bodies"]:
+        body["material"] = "al"
+    sim = set_up(comm, parse_scene(doc))
+    terms = sim.model.elements
+    assert terms.rate_dependent
+    x = sim.model.particles.x
+    gamma_dot = 0.01  # 1/us
+    v = np.zeros_like(x)
+    v[:, 0] = gamma_dot * x[:, 2]
+    rate = terms.strain_rate(x, v)
+    np.testing.assert_allclose(rate, gamma_dot / np.sqrt(3), rtol=1e-10)
