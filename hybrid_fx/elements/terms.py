@@ -14,7 +14,7 @@ element's 9 particles, to the particles' entropy (eq 29), so that H = T + U is k
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numba
 import numpy as np
@@ -140,6 +140,10 @@ class ElementTerms:
         xc0 = particles.x[self.conn[:, 8]]
         self.V0p = reference_pyramid_volumes(x0, xc0)
         self.state = ElementState.intact(self.cells.size)
+        self.num_built = int(self.cells.size)
+        #: Largest element tensile pressure seen so far, failed elements included [Mbar].
+        self.max_tension = 0.0
+        self.num_dropped = 0
         self._xv = create_vector([(particles.index_map, 3)])
         self._f = create_vector([(particles.index_map, 4)])
         self.temperature = np.full(self.cells.size, 0.298)  # element mean theta [kK]
@@ -149,8 +153,27 @@ class ElementTerms:
 
     @property
     def size_local(self) -> int:
-        """Number of owned strength elements."""
+        """Number of owned strength elements still carried (failed ones are dropped)."""
         return int(self.cells.size)
+
+    def _drop_failed(self) -> None:
+        """Forget the failed elements: fully failed regions then cost no element work.
+
+        A failed element never carries force again and is not written (the output shows
+        intact material), so its rows leave every per-element array; local.
+        """
+        keep = self.state.active
+        if keep.all():
+            return
+        self.num_dropped += int(np.count_nonzero(~keep))
+        for name in ("cells", "conn", "B", "V0", "V0p", "mu", "kappa", "law", "h",
+                     "temperature"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
+        self.props = {k: v[keep] for k, v in self.props.items()}
+        st = self.state
+        self.state = ElementState(*(np.ascontiguousarray(getattr(st, f.name)[keep])
+                                    for f in fields(ElementState)))
+        self.__dict__.pop("_buf", None)
 
     # -- communication ------------------------------------------------------------------
     def _ghosted(self, owned: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
@@ -273,6 +296,7 @@ class ElementTerms:
             st.sigma_max[near] = np.maximum(st.sigma_max[near], dmg.max_principal(S[near]))
         tens = mean_tensile_pressure(J=J, V0p=self.V0p, kappa=self.kappa, D=st.D)
         st.p_max = np.maximum(st.p_max, tens)
+        self.max_tension = max(self.max_tension, float(tens.max(initial=0.0)))
         n_f = p["damage_steps"]
         dd = np.maximum(
             _steps(history_max=st.sigma_max, threshold=p["spall_stress"], n_f=n_f, damage=st.d),
@@ -309,7 +333,9 @@ class ElementTerms:
         local = np.zeros((xg.shape[0], 4))
         local[:, 3] = np.bincount(self.conn.ravel(), weights=np.repeat(share, 9),
                                   minlength=xg.shape[0])
-        return self._reverse_add(local)[:, 3]
+        credit = self._reverse_add(local)[:, 3]
+        self._drop_failed()
+        return credit
 
     def frame(self, x: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.int64], dict]:
         """Keys and output fields of the intact elements at positions x; collective.
@@ -330,8 +356,9 @@ class ElementTerms:
         """Global element counts and energies; collective."""
         c = self.comm
         return {
-            "elements": c.allreduce(self.size_local),
-            "failed_elements": c.allreduce(int(np.count_nonzero(~self.state.active))),
+            "elements": c.allreduce(self.num_built),
+            "failed_elements": c.allreduce(self.num_dropped
+                                           + int(np.count_nonzero(~self.state.active))),
             "plastic_work": c.allreduce(self.plastic_work),
             "damage_energy": c.allreduce(self.damage_energy),
         }

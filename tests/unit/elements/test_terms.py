@@ -46,8 +46,7 @@ def spall_run(speed):
     sim = set_up(MPI.COMM_WORLD, parse_scene(doc))
     v = float(sim.scene.bodies[1].velocity.speed)
     sim.integrator.run_until(0.095 / v + 1.5)
-    state = sim.model.elements.state
-    p_max = MPI.COMM_WORLD.allreduce(float(state.p_max.max(initial=0.0)), op=MPI.MAX)
+    p_max = MPI.COMM_WORLD.allreduce(sim.model.elements.max_tension, op=MPI.MAX)
     return sim.model.elements.totals(), p_max
 
 
@@ -71,10 +70,11 @@ def test_failed_elements_release_their_energy_to_entropy():
     sim = set_up(comm, parse_scene(doc))
     sim.integrator.run_until(1.0)
     totals = sim.model.elements.totals()
-    state = sim.model.elements.state
-    failed = ~state.active
-    assert np.all(state.d[failed] == 1.0) and np.all(state.D[failed] == 1.0)
-    assert totals["damage_energy"] > 0
+    terms = sim.model.elements
+    # Failed elements are dropped: what is still carried is intact, and nothing was lost.
+    assert totals["failed_elements"] > 0 and totals["damage_energy"] > 0
+    assert np.all(terms.state.active)
+    assert comm.allreduce(terms.size_local) == totals["elements"] - totals["failed_elements"]
 
 
 @pytest.mark.parametrize("law", ["steps", "rate", "limit"])
@@ -91,8 +91,9 @@ def test_each_material_uses_its_own_damage_law_and_only_that_one_is_evaluated(la
     sim.integrator.run_until(0.12 / 0.1 + 1.5)  # gap 1.2 mm closes at 1 km/s, then release
     state = sim.model.elements.state
     assert np.all((state.D >= 0) & (state.D <= 1))
+    # 1 km/s passes the spall stress under every law: elements are damaged or failed (dropped)
     damaged = comm.allreduce(int(np.count_nonzero(state.D > 0)))
-    assert damaged > 0  # 1 km/s passes the spall stress under every law
+    assert damaged + sim.model.elements.totals()["failed_elements"] > 0
 
 
 def test_bad_damage_law_is_a_scene_error():
