@@ -200,7 +200,7 @@ def particle_picture(path: Path, position: npt.NDArray[np.float64],
 
 def element_picture(path: Path, corners: npt.NDArray[np.float64],
                     scalar: npt.NDArray[np.float64], *, label: str,
-                    view_normal: tuple[float, float, float] = (0.0, 1.0, 0.0)) -> None:
+                    view_normal: tuple[float, float, float] = (0.4, -1.0, 0.9)) -> None:
     """Render hexahedra (n, 8, 3, DOLFINx order) coloured by a cell scalar to a PNG; local.
 
     Like the report's element plots (Figures 1c-4c): only the elements passed are drawn.
