@@ -34,21 +34,25 @@ FACES = np.array(
 FACES.setflags(write=False)
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _centroid_from_apex(x, xc, e, f):
+    """Face f's centroid g minus the apex (centre particle) of element e; local."""
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    for i in range(4):
+        g0 += 0.25 * x[e, FACES[f, i], 0]
+        g1 += 0.25 * x[e, FACES[f, i], 1]
+        g2 += 0.25 * x[e, FACES[f, i], 2]
+    return g0 - xc[e, 0], g1 - xc[e, 1], g2 - xc[e, 2]
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _volumes(x, xc, out):
     """Six pyramid volumes of every element into out (n, 6); local."""
     for e in range(x.shape[0]):
         for f in range(6):
-            g0 = 0.0
-            g1 = 0.0
-            g2 = 0.0
-            for i in range(4):
-                g0 += 0.25 * x[e, FACES[f, i], 0]
-                g1 += 0.25 * x[e, FACES[f, i], 1]
-                g2 += 0.25 * x[e, FACES[f, i], 2]
-            w0 = g0 - xc[e, 0]
-            w1 = g1 - xc[e, 1]
-            w2 = g2 - xc[e, 2]
+            w0, w1, w2 = _centroid_from_apex(x, xc, e, f)
             v = 0.0
             for i in range(4):
                 a = FACES[f, i]
@@ -125,16 +129,7 @@ def tension_kernel(x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J):
         if not active[e]:
             continue  # a failed element carries nothing: skip all of its arithmetic
         for f in range(6):
-            g0 = 0.0
-            g1 = 0.0
-            g2 = 0.0
-            for i in range(4):
-                g0 += 0.25 * x[e, FACES[f, i], 0]
-                g1 += 0.25 * x[e, FACES[f, i], 1]
-                g2 += 0.25 * x[e, FACES[f, i], 2]
-            w0 = g0 - xc[e, 0]
-            w1 = g1 - xc[e, 1]
-            w2 = g2 - xc[e, 2]
+            w0, w1, w2 = _centroid_from_apex(x, xc, e, f)
             du[:, :] = 0.0
             dg[:] = 0.0
             v = 0.0
