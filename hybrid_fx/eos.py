@@ -235,10 +235,3 @@ class EquationOfState:
     def rho0(self) -> float:
         """Reference density [g/cm3]."""
         return float(self.reference.params[P_RHO0])
-
-    def entropy_for_energy(self, rho: float, u: float) -> float:
-        """Specific entropy s [Mbar cm3/(g kK)] at which u(rho, s) = u (inverse of the form)."""
-        u_ref, _, _, _ = self.evaluate(rho, 0.0)
-        rho0, gamma0, cv, theta0 = self.reference.params[:4]
-        theta_s = theta0 * np.exp(gamma0 * (1.0 - rho0 / rho))
-        return float(cv * np.log1p((u - float(u_ref)) / (cv * theta_s)))

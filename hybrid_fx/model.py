@@ -157,7 +157,6 @@ class ParticleModel:
         self._x_built = x.copy()
         self.rebuilds += 1
         self.max_halo = max(self.max_halo, h.num_ghosts)
-        self._pairs_x = x
         self._need_pairs = True
 
     def _pairs(self, xl: npt.NDArray[np.float64]) -> None:

@@ -370,8 +370,3 @@ class ElementTerms:
         val = np.repeat((4.0 / 3.0 * self.mu)[:, None], 9, axis=1)
         np.maximum.at(out, self.conn[owned], val[owned])
         return out / self.particles.rho0
-
-    def effective_stress(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-        """Eq 20's tau per owned element at positions x [Mbar]; collective."""
-        _, S = self._kinematics(self._ghosted(x), tension=False)
-        return effective_stress(S)
