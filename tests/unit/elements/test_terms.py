@@ -26,7 +26,7 @@ def test_energy_kept_to_1e_3_through_plastic_flow_and_failure():
     # Given two aluminium blocks colliding at 2 km/s (peak pressure ~ 17 GPa: plastic flow, and
     # spall where the release waves meet), RK4 at CFL 0.1,
     # Then H = T + U (with dissipation in entropy) is kept to 1e-3 while elements yield and
-    # fail (measured 1.4e-4 on one rank).
+    # fail (measured 4.4e-5 on one rank).
     comm = MPI.COMM_WORLD
     doc = plate_scene(scheme="4", cfl=0.1)
     doc["bodies"][1]["velocity"]["speed"] = "2 km/s"
