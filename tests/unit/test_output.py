@@ -110,7 +110,7 @@ def test_element_series_holds_intact_hexes_with_damage_fields(short_run, comm):
         assert n == summary["elements"] - summary["failed_elements"]
         _, _, cell_data = reader.read_data(reader.num_steps - 1)
     for name in ("d", "D", "plastic_strain", "temperature"):
-        assert cell_data[name][0].shape[0] <= n
+        assert cell_data[name][0].shape[0] == n  # one value per intact hex, last frame too
     # hexes are not inverted: VTK order gives positive volumes for the first frame
     import pyvista as pv
 
