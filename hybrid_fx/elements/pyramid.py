@@ -47,6 +47,13 @@ def _centroid_from_apex(x, xc, e, f):
     return g0 - xc[e, 0], g1 - xc[e, 1], g2 - xc[e, 2]
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _corners_from_apex(x, xc, e, a, b):
+    """Corners a and b of element e relative to its apex (centre particle); local."""
+    return (x[e, a, 0] - xc[e, 0], x[e, a, 1] - xc[e, 1], x[e, a, 2] - xc[e, 2],
+            x[e, b, 0] - xc[e, 0], x[e, b, 1] - xc[e, 1], x[e, b, 2] - xc[e, 2])
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _volumes(x, xc, out):
     """Six pyramid volumes of every element into out (n, 6); local."""
@@ -55,14 +62,8 @@ def _volumes(x, xc, out):
             w0, w1, w2 = _centroid_from_apex(x, xc, e, f)
             v = 0.0
             for i in range(4):
-                a = FACES[f, i]
-                b = FACES[f, (i + 1) % 4]
-                u0 = x[e, a, 0] - xc[e, 0]
-                u1 = x[e, a, 1] - xc[e, 1]
-                u2 = x[e, a, 2] - xc[e, 2]
-                t0 = x[e, b, 0] - xc[e, 0]
-                t1 = x[e, b, 1] - xc[e, 1]
-                t2 = x[e, b, 2] - xc[e, 2]
+                u0, u1, u2, t0, t1, t2 = _corners_from_apex(x, xc, e, FACES[f, i],
+                                                            FACES[f, (i + 1) % 4])
                 v += (w0 * (u1 * t2 - u2 * t1) + w1 * (u2 * t0 - u0 * t2)
                       + w2 * (u0 * t1 - u1 * t0))
             out[e, f] = v / 6.0
@@ -135,14 +136,8 @@ def tension_kernel(x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J):
             v = 0.0
             for i in range(4):
                 ia = (i + 1) % 4
-                a = FACES[f, i]
-                b = FACES[f, ia]
-                u0 = x[e, a, 0] - xc[e, 0]
-                u1 = x[e, a, 1] - xc[e, 1]
-                u2 = x[e, a, 2] - xc[e, 2]
-                t0 = x[e, b, 0] - xc[e, 0]
-                t1 = x[e, b, 1] - xc[e, 1]
-                t2 = x[e, b, 2] - xc[e, 2]
+                u0, u1, u2, t0, t1, t2 = _corners_from_apex(x, xc, e, FACES[f, i],
+                                                            FACES[f, ia])
                 # 6 V_tet = u . (t x w): d/du = t x w, d/dt = w x u, d/dw = u x t
                 c0 = u1 * t2 - u2 * t1
                 c1 = u2 * t0 - u0 * t2

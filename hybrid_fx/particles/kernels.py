@@ -28,15 +28,21 @@ import numpy as np
 REST_TOLERANCE = 1e-12
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _separation(x, i, j):
+    """x_i - x_j and its length; local."""
+    dx = x[i, 0] - x[j, 0]
+    dy = x[i, 1] - x[j, 1]
+    dz = x[i, 2] - x[j, 2]
+    return dx, dy, dz, np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho):
     """Add eq 4-5 kernel sums to ``rho`` (pre-filled with rho0); local."""
     for p in range(pi.shape[0]):
         i, j = pi[p], pj[p]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        _, _, _, r = _separation(x, i, j)
         if r0[p] > 0.0:
             if r < r0[p] * (1.0 - REST_TOLERANCE):
                 q = r0[p] / r
@@ -73,10 +79,7 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
     """
     for p in range(pi.shape[0]):
         i, j = pi[p], pj[p]
-        ex = x[i, 0] - x[j, 0]
-        ey = x[i, 1] - x[j, 1]
-        ez = x[i, 2] - x[j, 2]
-        r = np.sqrt(ex * ex + ey * ey + ez * ez)
+        ex, ey, ez, r = _separation(x, i, j)
         if r == 0.0:
             continue  # coincident particles: no line of centres, the pair force vanishes
         active = False
