@@ -21,9 +21,11 @@ def main() -> None:
     ap.add_argument("--cell-size", type=float, default=0.05, help="hex edge [cm]")
     ap.add_argument("--width", type=float, default=WIDTH, help="plate lateral size [cm]")
     ap.add_argument("--cfl", type=float, default=None, help="Courant number (default: 0.3)")
+    ap.add_argument("--density", choices=["kernel", "deformation_gradient"], default=None,
+                    help="reference-density model (default: the scene default, kernel)")
     args = ap.parse_args()
     r = measure(speed_km_s=args.speed, cell_size_cm=args.cell_size, width_cm=args.width,
-                cfl=args.cfl)
+                cfl=args.cfl, density=args.density)
     if MPI.COMM_WORLD.rank != 0:
         return
     s, a, e = r["simulated"], r["rankine_hugoniot"], r["rel_error"]
@@ -33,7 +35,7 @@ def main() -> None:
           f"{r['shocked_particles']} shocked particles at t = {r['times_us'][1]:.3f} us")
     print(f"{'':24s}{'simulated':>12s}{'R-H':>12s}{'rel. err':>10s}")
     for key, label in [("particle_velocity", "up [km/s]"), ("shock_speed", "Us [km/s]"),
-                       ("pressure", "P [GPa]"), ("density", "rho (kernel) [g/cm3]")]:
+                       ("pressure", "P [GPa]"), ("density", "rho (particles) [g/cm3]")]:
         scale = {"pressure": 100.0, "density": 1.0}.get(key, 10.0)
         print(f"{label:24s}{s[key] * scale:12.4g}{a[key] * scale:12.4g}{e[key]:+10.2%}")
     print(f"{'rho (lattice) [g/cm3]':24s}{s['lattice_density']:12.4g}{a['density']:12.4g}"

@@ -27,9 +27,10 @@ from mpi4py import MPI
 from hybrid_fx.eos import eos_arrays, stack_tables
 from hybrid_fx.halo import SpatialHalo
 from hybrid_fx.materials import Material
-from hybrid_fx.particles import kernels
+from hybrid_fx.particles import deformation, kernels
 from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.particles.neighbours import neighbour_pairs
+from hybrid_fx.scene import DENSITY_MODELS
 
 log = logging.getLogger(__name__)
 
@@ -79,10 +80,20 @@ class ParticleModel:
         particles: This rank's owned particles.
         materials: Materials indexed by ``particles.material``.
         dissipation: Viscosity and conduction coefficients.
+        strength: Build the element terms for materials with a shear modulus.
+        density: One of :data:`DENSITY_MODELS`.
     """
 
     def __init__(self, comm: MPI.Comm, particles: ParticleSet, materials: list[Material], *,
-                 dissipation: Dissipation, strength: bool = True):
+                 dissipation: Dissipation, strength: bool = True, density: str = "kernel"):
+        if density not in DENSITY_MODELS:
+            raise ValueError(f"density must be one of {DENSITY_MODELS}, got {density!r}")
+        self.density = density
+        # A^-1 and usable stencils of the deformation-gradient density, set at rest.
+        self._a_inv: npt.NDArray[np.float64] | None = None
+        self._usable = np.zeros(particles.size_local, dtype=bool)
+        #: Owned particles whose reference density was rho0 / det F at the last evaluation.
+        self.gradient_density_count = 0
         self.comm = comm
         self.particles = particles
         self.dissipation = dissipation
@@ -149,11 +160,11 @@ class ParticleModel:
         ps = self.particles
         self.halo.build(x)
         h = self.halo
-        static = [ps.mass, ps.rho0, ps.h, ps.nhat, self.cv]
-        self._lf = np.concatenate([np.column_stack(static),
-                                   h.exchange(np.column_stack(static))])
+        static = np.column_stack([ps.mass, ps.rho0, ps.h, ps.nhat, self.cv, ps.x, self._usable])
+        self._lf = np.concatenate([static, h.exchange(static)])
         # Contiguous columns for the kernels, made once per rebuild, not once per evaluation.
         self._columns = tuple(np.ascontiguousarray(self._lf[:, k]) for k in range(5))
+        self._x0_l = np.ascontiguousarray(self._lf[:, 5:8])
         ints = np.column_stack([ps.kind.astype(np.int64), ps.key, ps.material.astype(np.int64),
                                 ps.body.astype(np.int64)])
         self._li = np.concatenate([ints, h.exchange(ints)])
@@ -171,6 +182,10 @@ class ParticleModel:
             xl, cutoff=self.kernel_reach + self.skin, num_owned=self.size_local, kind=kind,
             key=key, ref_keys=self._lref_keys, ref_rest=self._lref_rest)
         self._need_pairs = False
+        if self.density == "deformation_gradient" and self._a_inv is not None:
+            self.r0 = deformation.bonded_pairs(self.pi, self.pj, self.r0, self._x0_l,
+                                               self._lf[:, 2], self._li[:, 3],
+                                               self._lf[:, 8] > 0.5)
 
     def _limit_radii_at_rest(self) -> None:
         """Shrink h_p where a non-reference pair of one body sits inside the eq 5 support.
@@ -196,6 +211,13 @@ class ParticleModel:
         n = self.size_local
         self.radii_capped = int(np.count_nonzero(h[:n] < self.particles.h))
         self.particles.h = np.ascontiguousarray(h[:n])
+        if self.density == "deformation_gradient":
+            # A_i = sum D D^T of each owned particle's reference bonds, all present at rest.
+            a_sum = np.zeros((xl.shape[0], 3, 3))
+            count = np.zeros(xl.shape[0], dtype=np.int64)
+            deformation.bond_sums(self.pi, self.pj, self.r0, xl, xl, a_sum, count)
+            self._a_inv, self._usable = deformation.stencil_inverse(
+                a_sum[:n], count[:n], self.particles.nhat)
         self._x_built = None  # halo copies of h are stale: rebuild at the first evaluation
         hl = self._lf[:, 2]
         touching = (~same) & ((r < 2 * hl[pi]) | (r < 2 * hl[pj]))
@@ -230,28 +252,46 @@ class ParticleModel:
         if self._need_pairs:
             self._pairs(xl)
         mass_l, rho0_l, h_l, nhat_l, cv_l = self._columns
-        rho = rho0_l.copy()
+        rho_ref, rho_contact = rho0_l.copy(), np.zeros(xl.shape[0])
         kernels.kernel_density(self.pi, self.pj, self.r0, xl, rho0_l, h_l, nhat_l, KERNEL_BETA,
-                               rho)
-        rho_o = np.ascontiguousarray(rho[:n])
+                               rho_ref, rho_contact)
+        if self.density == "deformation_gradient":
+            rho_f, weighted, excess, f_inv_t = self._gradient_density(xl, rho_ref[:n])
+            rho_o = np.where(rho_f > 0.0, rho_f, rho_ref[:n]) + rho_contact[:n]
+            self.gradient_density_count = int(np.count_nonzero(rho_f))
+        else:
+            rho_o = rho_ref[:n] + rho_contact[:n]
         s = self.cv * np.log(np.maximum(y[:, 6], _X_MIN))
         u, p, theta, c = (np.empty(n) for _ in range(4))
         eos_arrays(self.particles.material, rho_o, s, self.eos_params, self.eos_tables,
                    u, p, theta, c)
         a = m * p / rho_o**2
-        if self.comm.size > 1:
-            act = np.column_stack([a, c, theta])
-            act = np.concatenate([act, self.halo.exchange(act)])
-            a_l, c_l, th_l = (np.ascontiguousarray(act[:, k]) for k in range(3))
+        if self.density == "deformation_gradient":
+            # G_i = a_i rho_F F^-T A^-1 (0 where eq 4 holds); eq 4's own terms then drop out.
+            assert self._a_inv is not None
+            g = (a * weighted)[:, None, None] * np.matmul(f_inv_t, self._a_inv)
+            a_ref = np.where(rho_f > 0.0, 0.0, a)
+            act = np.column_stack([a, c, theta, a_ref, a * excess, g.reshape(n, 9)])
         else:
-            a_l, c_l, th_l = a, c, theta
+            act = np.column_stack([a, c, theta])
+        if self.comm.size > 1:
+            act = np.concatenate([act, self.halo.exchange(act)])
+        a_l, c_l, th_l = (np.ascontiguousarray(act[:, k]) for k in range(3))
+        if self.density == "deformation_gradient":
+            a_ref_l = np.ascontiguousarray(act[:, 3])
+            q_l = np.ascontiguousarray(act[:, 4])
+            g_l = np.ascontiguousarray(act[:, 5:14])
+        else:
+            a_ref_l = a_l
         nl = xl.shape[0]
         force = np.zeros((nl, 3))
         diss, heat, closing, damping = (np.zeros(nl) for _ in range(4))
         d = self.dissipation
         kernels.pair_forces(self.pi, self.pj, self.r0, xl, vl, rho0_l, h_l, nhat_l, KERNEL_BETA,
-                            a_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic, d.conduction,
-                            force, diss, heat, closing, damping)
+                            a_l, a_ref_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic,
+                            d.conduction, force, diss, heat, closing, damping)
+        if self.density == "deformation_gradient":
+            deformation.bond_forces(self.pi, self.pj, self.r0, xl, self._x0_l, g_l, q_l, force)
         if self.elements is not None:
             force[:n] += self.elements.forces(x)
         self.fields = Fields(rho_o, p, theta, c, u)
@@ -270,6 +310,23 @@ class ParticleModel:
         theta_s = theta / np.maximum(y[:, 6], _X_MIN)
         out[:, 6] = (diss[:n] - heat[:n]) / (m * self.cv * theta_s)
         return out
+
+    def _gradient_density(self, xl: npt.NDArray[np.float64], rho_kernel: npt.NDArray[np.float64]
+                          ) -> tuple[npt.NDArray[np.float64], ...]:
+        """Owned rho_eff where it exceeds eq 4 (else 0), w rho_F, w (rho_F - rho0), F^-T."""
+        n = self.size_local
+        b = np.zeros((xl.shape[0], 3, 3))
+        count = np.zeros(xl.shape[0], dtype=np.int64)
+        deformation.bond_sums(self.pi, self.pj, self.r0, xl, self._x0_l, b, count)
+        w = np.ones(xl.shape[0])
+        deformation.stretch_weights(self.pi, self.pj, self.r0, xl, w)
+        rho_f, weighted, excess = np.zeros(n), np.zeros(n), np.zeros(n)
+        f_inv_t = np.zeros((n, 3, 3))
+        deformation.gradient_density(b[:n], self._a_inv, self._usable, count[:n],
+                                     self.particles.nhat, w[:n], self.particles.rho0,
+                                     np.ascontiguousarray(rho_kernel), rho_f, weighted, excess,
+                                     f_inv_t)
+        return rho_f, weighted, excess, f_inv_t
 
     def _check_finite(self, t: float, y: npt.NDArray[np.float64]) -> None:
         bad = ~np.all(np.isfinite(y), axis=1)

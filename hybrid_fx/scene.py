@@ -55,6 +55,11 @@ class SceneError(ValueError):
         super().__init__(f"{file}: {field}: expected {expected}, given {given!r}")
 
 
+#: Reference-density choices (numerics.density): the eq 4 kernel, or max(eq 4, rho0 / det F)
+#: with F the least-squares deformation gradient of the reference bonds (docs/method.md).
+DENSITY_MODELS = ("kernel", "deformation_gradient")
+
+
 @dataclass(frozen=True)
 class Numerics:
     """Integrator and dissipation settings.
@@ -66,6 +71,9 @@ class Numerics:
         viscosity_quadratic: Quadratic numerical viscosity coefficient (C1 term) [-].
         conduction: Numerical conduction coefficient (eq 30) [-].
         max_steps: Upper bound on steps; the run stops with an error when reached.
+        density: Reference density of the particles: "kernel" (eq 4) or
+            "deformation_gradient" (max of eq 4 and rho0 / det F of the least-squares
+            deformation gradient; exact under uniaxial strain, docs/method.md).
     """
 
     cfl: float = 0.3
@@ -74,6 +82,7 @@ class Numerics:
     viscosity_quadratic: float = 1.0
     conduction: float = 0.1
     max_steps: int = 1_000_000
+    density: str = "kernel"
 
 
 @dataclass(frozen=True)
@@ -320,6 +329,10 @@ def _numerics(r: _Reader, data: Any) -> Numerics:
         path = f"numerics.{key}"
         if key == "scheme":
             vals[key] = r.string(value, path)
+        elif key == "density":
+            vals[key] = r.string(value, path)
+            if vals[key] not in DENSITY_MODELS:
+                raise r.fail(path, f"one of {list(DENSITY_MODELS)}", value)
         elif key == "cfl":
             vals[key] = float(r.number(value, path, 1e-6, 1.0))
         elif key == "max_steps":
@@ -420,7 +433,7 @@ def _cell_size(r: _Reader, data: Any, thinnest: float) -> float:
 
 def load_scene(path: str | Path, *, end_time: str | None = None,
                cells_through_thinnest: int | None = None,
-               cell_size: str | None = None) -> Scene:
+               cell_size: str | None = None, density: str | None = None) -> Scene:
     """Read and validate a scene file; local, no collectives.
 
     Args:
@@ -429,6 +442,7 @@ def load_scene(path: str | Path, *, end_time: str | None = None,
         cells_through_thinnest: Replaces the ``[resolution]`` table.
         cell_size: Replaces the ``[resolution]`` table by this cell size (a length, e.g.
             "2 mm"); not together with ``cells_through_thinnest``.
+        density: Replaces ``numerics.density``, validated the same way.
 
     Raises:
         SceneError: If the file is missing, not TOML, or holds a bad value.
@@ -449,4 +463,8 @@ def load_scene(path: str | Path, *, end_time: str | None = None,
         data["resolution"] = {"cells_through_thinnest": cells_through_thinnest}
     if cell_size is not None:
         data["resolution"] = {"cell_size": cell_size}
+    if density is not None:
+        num = data.setdefault("numerics", {})
+        if isinstance(num, dict):
+            num["density"] = density
     return parse_scene(data, str(path))

@@ -34,6 +34,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="override the resolution: N cells through the thinnest body")
     r.add_argument("--cell-size", default=None, metavar="L",
                    help="override the resolution: cell size, e.g. '2 mm'")
+    r.add_argument("--density", default=None, metavar="MODEL",
+                   help="override numerics.density: kernel or deformation_gradient")
     r.add_argument("--steps", type=int, default=None, metavar="N",
                    help="stop after N steps (a final frame is written)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -101,7 +103,8 @@ def _run(args: argparse.Namespace) -> int:
     try:
         # Every rank validates the scene itself: no collective before the input is known good.
         scene = load_scene(args.scene, end_time=args.end_time,
-                           cells_through_thinnest=args.resolution, cell_size=args.cell_size)
+                           cells_through_thinnest=args.resolution, cell_size=args.cell_size,
+                           density=args.density)
         petsc = _petsc_options(args.petsc)
         if args.steps is not None and args.steps < 1:
             raise ValueError(f"--steps: expected a positive integer, given {args.steps}")

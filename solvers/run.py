@@ -34,8 +34,10 @@ class Simulation:
         """The physics terms this scene evaluates, for the log and the summary."""
         mats = self.scene.materials
         eos = sorted({f"{mats[n].eos.value} EOS ({n})" for n in self.material_names})
-        terms = ["kernel density eqs 1-5 (reference eq 4 + contact eq 5)",
-                 "particle pressure forces dU0/dc", *eos]
+        density = ("kernel density eqs 1-5 (reference eq 4 + contact eq 5)"
+                   if self.model.density == "kernel" else
+                   "density max(eq 4, rho0/det F of the reference bonds) + contact eq 5")
+        terms = [density, "particle pressure forces dU0/dc", *eos]
         d = self.model.dissipation
         if d.linear > 0 or d.quadratic > 0:
             terms.append("numerical viscosity eq 27 (approaching pairs)")
@@ -67,7 +69,8 @@ def set_up(comm: MPI.Comm, scene: Scene, *, petsc_options: dict[str, str] | None
     num = scene.numerics
     model = ParticleModel(comm, particles, [scene.materials[n] for n in names],
                           dissipation=Dissipation(num.viscosity_linear,
-                                                  num.viscosity_quadratic, num.conduction))
+                                                  num.viscosity_quadratic, num.conduction),
+                          density=num.density)
     velocities = np.array([b.velocity.vector for b in scene.bodies])[particles.body]
     y0 = model.initial_state(velocities)
     integ = Integrator(comm, model, y0, scheme=num.scheme, cfl=num.cfl,

@@ -38,8 +38,15 @@ def _separation(x, i, j):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho):
-    """Add eq 4-5 kernel sums to ``rho`` (pre-filled with rho0); local."""
+def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
+    """Add the eq 4 sums to ``rho`` (pre-filled with rho0), eq 5's to ``rho_contact``; local.
+
+    Pairs with r0 > 0 are reference pairs (eq 4), r0 == 0 contact pairs (eq 5); r0 < 0 marks
+    a bonded pair that takes neither (:mod:`hybrid_fx.particles.deformation`).
+
+    The two are kept apart so that the eq 4 reference density can be replaced
+    (:mod:`hybrid_fx.particles.deformation`); the density is their sum.
+    """
     for p in range(pi.shape[0]):
         i, j = pi[p], pj[p]
         _, _, _, r = _separation(x, i, j)
@@ -49,25 +56,28 @@ def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho):
                 w = q * q * q - 1.0
                 rho[i] += rho0[j] * w / nhat[i]
                 rho[j] += rho0[i] * w / nhat[j]
-        else:
+        elif r0[p] == 0.0:
             if r < 2.0 * h[j]:
-                rho[i] += rho0[j] * beta * (1.0 - r / (2.0 * h[j]))
+                rho_contact[i] += rho0[j] * beta * (1.0 - r / (2.0 * h[j]))
             if r < 2.0 * h[i]:
-                rho[j] += rho0[i] * beta * (1.0 - r / (2.0 * h[i]))
+                rho_contact[j] += rho0[i] * beta * (1.0 - r / (2.0 * h[i]))
 
 
 @numba.njit(cache=True, error_model="numpy")
-def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
+def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
                 visc_linear, visc_quadratic, conduction, force, dissipation, heat, closing,
                 damping):
     """Conservative, viscous and conduction terms of every pair; local.
 
     Args (arrays of owned + halo particles unless noted):
-        pi, pj, r0: Pair list and reference rest distances.
+        pi, pj, r0: Pair list and reference rest distances (0: a contact pair, eq 5;
+            negative: a bonded pair with neither term, see :mod:`.deformation`).
         x, v: Positions [cm] and velocities [cm/us], (n, 3).
         rho0, h, nhat: Reference density, radius, reference-neighbour count.
         beta: 1/(2 alpha^3) of eq 5.
         a: m P / rho^2 [Mbar cm3 * cm3/g].
+        a_ref: The same for the eq 4 reference terms: a, or 0 where the deformation-gradient
+            density replaces eq 4 (:mod:`hybrid_fx.particles.deformation`).
         mass, c, theta, cv: Mass [g], sound speed [cm/us], temperature [kK], c_v.
         visc_linear, visc_quadratic, conduction: Dimensionless coefficients.
         force: (n, 3) accumulates -dU0/dc plus viscous forces [g cm/us^2].
@@ -89,8 +99,8 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, mass, c, theta, cv,
                 active = True
                 q = r0[p] / r
                 dw = -3.0 * q * q * q / r
-                dudr = (a[i] * rho0[j] / nhat[i] + a[j] * rho0[i] / nhat[j]) * dw
-        else:
+                dudr = (a_ref[i] * rho0[j] / nhat[i] + a_ref[j] * rho0[i] / nhat[j]) * dw
+        elif r0[p] == 0.0:
             if r < 2.0 * h[j]:
                 active = True
                 dudr += a[i] * rho0[j] * beta * (-1.0 / (2.0 * h[j]))

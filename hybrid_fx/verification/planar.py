@@ -53,9 +53,12 @@ GAP_CELLS = 1.5
 
 
 def scene_dict(speed: float, cell_size: float, width: float = WIDTH,
-               cfl: float | None = None) -> dict:
+               cfl: float | None = None, density: str | None = None) -> dict:
     """The scene: target (body 0) below z = 0, flyer above the gap, moving along -z."""
     gap = GAP_CELLS * cell_size
+    numerics: dict = {} if cfl is None else {"cfl": cfl}
+    if density is not None:
+        numerics["density"] = density
     return {
         "scene": {"name": "planar_impact", "end_time": 1.0},
         "resolution": {"cell_size": cell_size},
@@ -66,7 +69,7 @@ def scene_dict(speed: float, cell_size: float, width: float = WIDTH,
              "size": [width, width], "center": [0, 0, gap + FLYER / 2],
              "velocity": {"speed": speed, "direction": [0, 0, -1]}},
         ],
-        "numerics": {} if cfl is None else {"cfl": cfl},
+        "numerics": numerics,
     }
 
 
@@ -105,16 +108,18 @@ def _front(col: dict[str, np.ndarray], threshold: float) -> float:
 
 
 def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = WIDTH,
-            cfl: float | None = None, comm=MPI.COMM_WORLD) -> dict:
+            cfl: float | None = None, density: str | None = None,
+            comm=MPI.COMM_WORLD) -> dict:
     """Run the impact at ``speed_km_s`` and return simulated and Rankine-Hugoniot states.
 
     Collective on ``comm``; every rank returns the same dict. Velocities in the dict are
     cm/us, pressures Mbar, densities g/cm3, times s (wall) and us (simulated). ``cfl``
-    replaces the default Courant number (None: the scene default).
+    replaces the default Courant number and ``density`` the reference-density model (None:
+    the scene defaults).
     """
     wall0 = time.perf_counter()
     v = speed_km_s / 10.0  # cm/us
-    sim = set_up(comm, parse_scene(scene_dict(v, cell_size_cm, width_cm, cfl)))
+    sim = set_up(comm, parse_scene(scene_dict(v, cell_size_cm, width_cm, cfl, density)))
     n_particles = comm.allreduce(sim.model.size_local, op=MPI.SUM)
     up_est = v / 2
     us_est = ALUMINIUM.bulk_sound_speed + ALUMINIUM.hugoniot_slope * up_est

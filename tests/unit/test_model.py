@@ -9,19 +9,24 @@ from hybrid_fx.solvers.run import set_up
 from tests.conftest import plate_scene
 
 
-def test_forces_are_the_exact_gradient_of_the_stored_energy():
-    # Given compressed, jittered blocks in contact (eq 4 and eq 5 terms both active) with
-    # random entropies, When U0 is differenced in one particle's coordinates,
-    # Then -dU0/dc matches the force to 1e-6 (central differences, step 1e-7 cm).
+@pytest.mark.parametrize("density, scale", [("kernel", (0.84, 0.84, 0.84)),
+                                            ("deformation_gradient", (0.97, 0.95, 0.84))])
+def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale):
+    # Given compressed, jittered blocks in contact (eq 4 and eq 5 terms both active; with the
+    # deformation-gradient density, a nearly uniaxial compression where rho0 / det F beats
+    # eq 4 for most particles) with random entropies, When U0 is differenced in one
+    # particle's coordinates, Then -dU0/dc matches the force to 1e-6 (central differences,
+    # step 1e-7 cm).
     comm = MPI.COMM_WORLD
     sim = set_up(comm, parse_scene(plate_scene(viscosity_linear=0.0, viscosity_quadratic=0.0,
-                                               conduction=0.0)))
+                                               conduction=0.0, density=density)))
     model = sim.model
     ps = model.particles
     y = sim.integrator.state()
     rng = np.random.default_rng(7 + comm.rank)
     centre = np.array([0, 0, 0.26])
-    y[:, :3] = centre + 0.84 * (y[:, :3] - centre) + rng.normal(0, 2e-3, (ps.size_local, 3))
+    y[:, :3] = (centre + np.array(scale) * (y[:, :3] - centre)
+                + rng.normal(0, 2e-3, (ps.size_local, 3)))
     y[:, 6] = model.entropy_variable(ps.mass * rng.uniform(0, 2e-3, ps.size_local))
 
     def energy(state):
@@ -30,6 +35,10 @@ def test_forces_are_the_exact_gradient_of_the_stored_energy():
 
     force = model.rates(0.0, y)[:, 3:6]
     assert comm.allreduce(int(np.count_nonzero(model.r0 == 0))) > 0  # eq 5 pairs exist
+    if density == "deformation_gradient":
+        # Both reference densities are in play: rho_F for most particles, eq 4 for the rest.
+        n_f = comm.allreduce(model.gradient_density_count)
+        assert 0.5 * comm.allreduce(ps.size_local) < n_f < comm.allreduce(ps.size_local)
     all_keys = np.sort(np.concatenate(comm.allgather(ps.key)))
     checked = 0
     for key in all_keys[:: len(all_keys) // 6][:6]:

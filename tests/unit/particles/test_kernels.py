@@ -40,10 +40,10 @@ def density(b, x):
     pi, pj, r0 = neighbour_pairs(x, cutoff=2.5 * b["h"].max(), num_owned=len(x),
                                  kind=b["kind"], key=b["key"], ref_keys=b["ref_keys"],
                                  ref_rest=b["ref_rest"])
-    rho = b["rho0"].copy()
+    rho, contact = b["rho0"].copy(), np.zeros(len(x))
     kernels.kernel_density(pi, pj, r0, np.ascontiguousarray(x), b["rho0"], b["h"], b["nhat"],
-                           BETA, rho)
-    return rho, (pi, pj, r0)
+                           BETA, rho, contact)
+    return rho + contact, (pi, pj, r0)
 
 
 def test_density_is_exactly_rho0_at_rest():
@@ -100,7 +100,7 @@ def test_pair_forces_conserve_momentum_and_dissipate():
     a = rng.uniform(0.0, 1e-4, n)
     mass = np.full(n, 1e-3)
     force, diss, heat, closing, damping = np.zeros((n, 3)), *(np.zeros(n) for _ in range(4))
-    kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, mass,
+    kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, a, mass,
                         np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009),
                         0.5, 1.0, 0.1, force, diss, heat, closing, damping)
     scale = np.abs(force).sum()

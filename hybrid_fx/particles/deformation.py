@@ -1,0 +1,244 @@
+"""Density from the least-squares deformation gradient of a particle's reference bonds.
+
+The option ``numerics.density = "deformation_gradient"`` (docs/method.md, "Density under
+uniaxial strain"). For particle i with reference bonds D_ij = X_j - X_i (reference positions)
+and d_ij = x_j - x_i (current):
+
+    A_i = sum_j D_ij D_ij^T  (constant),   B_i = sum_j d_ij D_ij^T,   F_i = B_i A_i^-1,
+    rho_F,i = rho0_i / det F_i.
+
+F_i is exact for any affine deformation, so rho_F = rho0 / lambda under uniaxial strain,
+where the eq 4 kernel reads rho0 (3 / (2 + lambda^2))^(3/2). The particle's reference density
+is then max(eq 4 kernel, rho_F): the kernel's singular repulsion stays for a bond crushed
+out of line with its neighbours (contact, debris), and rho >= rho0 as before. rho_F counts only
+while all of the particle's reference neighbours are in its pair list and A_i is well
+conditioned (edges and corners of a body, whose bonds span fewer than three directions, keep
+the kernel).
+
+Stretched stencils. A bond stretched past the neighbour cutoff leaves the pair list, and a
+rho_F that simply stopped counting then would jump (it gained 0.35% of the energy in one step of
+the 80-degree grazing scene). So rho_F is faded out smoothly as bonds stretch: with
+s = r_ij / r0_ij and phi(s) = 1 up to TAPER_START, a C1 smoothstep down to 0 at TAPER_END
+(below the 1.25 r0 the pair list always holds),
+
+    rho_eff,i = rho0_i + w_i (rho_F,i - rho0_i),   w_i = prod_j phi(s_ij),
+
+and the reference density is max(eq 4, rho_eff). Under compression w = 1 and rho_eff = rho_F.
+
+Gradient: d(det F)/dd_ij = det F F^-T A^-1 D_ij, so with a_i = m_i P_i / rho_i^2,
+G_i = a_i w_i rho_F,i F_i^-T A_i^-1 and q_i = a_i w_i (rho_F,i - rho0_i), bond (i, j) pushes j
+by (G_i + G_j) D_ij - (q_i + q_j) phi'/phi / r0_ij e_ij (e_ij the unit vector from i to j) and
+i by the opposite (equal and opposite; det F and bond lengths are rotation invariant, so
+angular momentum is kept too).
+
+Bonded pairs. Under uniaxial strain below lambda = 0.87 the lattice's second neighbours (one
+cell apart along the strain) come inside the eq 5 support 2 h and would add contact density on
+top of the exact rho_F. So the contact term is left out (the pair's r0 is set to -1) for a pair
+of one body whose particles both have a usable stencil (a rest property) and whose reference
+distance is below BONDED_REACH (h_i + h_j), about 2.5 rest distances: their approach is in
+their deformation gradients, or, once a stencil breaks, in the eq 4 bonds between them. Pairs
+further apart in the reference (a plate folding onto itself) keep eq 5. The marking depends
+only on reference data, so it never changes during a run: marking by the current stencil
+instead switched eq 5 on and off at pair-list rebuilds and gained 5% of the energy in the
+20 km/s scene (docs/method.md).
+
+All functions are local, compiled and never raise.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from hybrid_fx.particles.kernels import REST_TOLERANCE
+
+#: Smallest eigenvalue ratio of A_i for which rho_F is used: bonds spanning a plane or a line
+#: (a body's edges and corners) give a singular A_i.
+MIN_CONDITION = 0.05
+#: Bond stretch s = r / r0 where rho_F starts to fade, and where it is gone (below the pair
+#: list's reach of 1.25 r0, so that a bond cannot leave the list while rho_F still counts).
+TAPER_START, TAPER_END = 1.1, 1.2
+#: Bonded pairs: reference distance below this times h_i + h_j (2 h ~ the rest distance r0;
+#: takes the lattice neighbours up to two cells apart, 2.31 r0 on a regular lattice).
+BONDED_REACH = 2.5
+
+
+def bonded_pairs(pi, pj, r0, x0, h, body, full_stencil):
+    """r0 with bonded non-reference pairs marked -1 (see the module notes); local.
+
+    Args:
+        pi: First particle of each pair.
+        pj: Second particle of each pair.
+        r0: Reference rest distance of each pair [cm] (0 for non-reference pairs).
+        x0: Reference positions (n, 3) [cm].
+        h: Particle radii [cm].
+        body: Body index per particle.
+        full_stencil: Per particle, whether its stencil is usable (from rest).
+    """
+    d0 = np.linalg.norm(x0[pi] - x0[pj], axis=1)
+    bonded = ((r0 == 0.0) & (body[pi] == body[pj]) & full_stencil[pi] & full_stencil[pj]
+              & (d0 < BONDED_REACH * (h[pi] + h[pj])))
+    return np.where(bonded, -1.0, r0)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def bond_sums(pi, pj, r0, x, x0, b, count):
+    """Add sum_j (x_j - x_i)(X_j - X_i)^T over reference pairs to b (n, 3, 3); count bonds."""
+    for p in range(pi.shape[0]):
+        if r0[p] <= 0.0:
+            continue
+        i, j = pi[p], pj[p]
+        for a in range(3):
+            d = x[j, a] - x[i, a]
+            for c in range(3):
+                dd = d * (x0[j, c] - x0[i, c])
+                b[i, a, c] += dd
+                b[j, a, c] += dd
+        count[i] += 1
+        count[j] += 1
+
+
+def stencil_inverse(a_sum: npt.NDArray[np.float64], count: npt.NDArray[np.int64],
+                    nhat: npt.NDArray[np.float64]
+                    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """A_i^-1 (n, 3, 3) and which particles may use rho_F; local.
+
+    Args:
+        a_sum: A_i = sum_j D_ij D_ij^T at rest [cm2], (n, 3, 3).
+        count: Reference bonds found at rest.
+        nhat: Reference bonds expected.
+    """
+    eig = np.linalg.eigvalsh(a_sum)
+    usable = (count == np.rint(nhat).astype(np.int64)) & (eig[:, 0] > MIN_CONDITION * eig[:, 2])
+    inv = np.zeros_like(a_sum)
+    if usable.any():
+        inv[usable] = np.linalg.inv(a_sum[usable])
+    return inv, usable
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _fade(s):
+    """(phi, dphi/ds) of a bond stretch s: 1 to TAPER_START, C1 smoothstep to 0 at TAPER_END."""
+    if s <= TAPER_START:
+        return 1.0, 0.0
+    if s >= TAPER_END:
+        return 0.0, 0.0
+    width = TAPER_END - TAPER_START
+    t = (s - TAPER_START) / width
+    return 1.0 - t * t * (3.0 - 2.0 * t), -6.0 * t * (1.0 - t) / width
+
+
+@numba.njit(cache=True, error_model="numpy")
+def stretch_weights(pi, pj, r0, x, w):
+    """Multiply w (pre-filled with 1) by phi(r / r0) of every reference bond; local."""
+    for p in range(pi.shape[0]):
+        if r0[p] <= 0.0:
+            continue
+        i, j = pi[p], pj[p]
+        r = np.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
+                    + (x[j, 2] - x[i, 2]) ** 2)
+        phi, _ = _fade(r / r0[p])
+        w[i] *= phi
+        w[j] *= phi
+
+
+@numba.njit(cache=True, error_model="numpy")
+def gradient_density(b, a_inv, usable, count, nhat, w, rho0, rho_kernel, rho_eff, weighted,
+                     excess, f_inv_t):
+    """rho_eff where it exceeds the eq 4 density (else 0), with the factors of its gradient.
+
+    Args:
+        b: (n, 3, 3) B_i = sum_j d_ij D_ij^T [cm2].
+        a_inv: (n, 3, 3) A_i^-1 [1/cm2].
+        usable: Particles whose stencil may use rho_F.
+        count: Reference bonds found in the pair list now.
+        nhat: Reference bonds expected (rho_F needs them all).
+        w: Stretch weights prod_j phi(s_ij).
+        rho0: Reference density [g/cm3].
+        rho_kernel: The eq 4 reference density [g/cm3]; rho_eff counts only above it.
+        rho_eff: Out, rho0 + w (rho_F - rho0) where it counts, else 0 [g/cm3].
+        weighted: Out, w rho_F where it counts, else 0 [g/cm3].
+        excess: Out, w (rho_F - rho0) where it counts, else 0 [g/cm3].
+        f_inv_t: Out, (n, 3, 3) F^-T where rho_eff counts.
+    """
+    n = rho_eff.shape[0]
+    f = np.empty((3, 3))
+    for i in range(n):
+        rho_eff[i] = 0.0
+        weighted[i] = 0.0
+        excess[i] = 0.0
+        if not usable[i] or count[i] != nhat[i] or w[i] <= 0.0:
+            continue
+        for r in range(3):
+            for c in range(3):
+                f[r, c] = (b[i, r, 0] * a_inv[i, 0, c] + b[i, r, 1] * a_inv[i, 1, c]
+                           + b[i, r, 2] * a_inv[i, 2, c])
+        # Cofactors: det F F^-T = cof(F).
+        c00 = f[1, 1] * f[2, 2] - f[1, 2] * f[2, 1]
+        c01 = f[1, 2] * f[2, 0] - f[1, 0] * f[2, 2]
+        c02 = f[1, 0] * f[2, 1] - f[1, 1] * f[2, 0]
+        det = f[0, 0] * c00 + f[0, 1] * c01 + f[0, 2] * c02
+        if det <= 0.0:
+            continue  # inverted stencil: only the kernel's repulsion is meaningful
+        rf = rho0[i] / det
+        re = rho0[i] + w[i] * (rf - rho0[i])
+        if re <= rho_kernel[i] * (1.0 + REST_TOLERANCE):
+            continue  # (a rigid motion must leave rho = rho0 exactly, not rho0 (1 + eps))
+        rho_eff[i] = re
+        weighted[i] = w[i] * rf
+        excess[i] = w[i] * (rf - rho0[i])
+        f_inv_t[i, 0, 0] = c00 / det
+        f_inv_t[i, 0, 1] = c01 / det
+        f_inv_t[i, 0, 2] = c02 / det
+        f_inv_t[i, 1, 0] = (f[0, 2] * f[2, 1] - f[0, 1] * f[2, 2]) / det
+        f_inv_t[i, 1, 1] = (f[0, 0] * f[2, 2] - f[0, 2] * f[2, 0]) / det
+        f_inv_t[i, 1, 2] = (f[0, 1] * f[2, 0] - f[0, 0] * f[2, 1]) / det
+        f_inv_t[i, 2, 0] = (f[0, 1] * f[1, 2] - f[0, 2] * f[1, 1]) / det
+        f_inv_t[i, 2, 1] = (f[0, 2] * f[1, 0] - f[0, 0] * f[1, 2]) / det
+        f_inv_t[i, 2, 2] = (f[0, 0] * f[1, 1] - f[0, 1] * f[1, 0]) / det
+
+
+@numba.njit(cache=True, error_model="numpy")
+def bond_forces(pi, pj, r0, x, x0, g, q, force):
+    """Add -dU0/dx of the rho_eff terms to force (n, 3) [g cm/us^2]; local.
+
+    Args:
+        pi: First particle of each pair.
+        pj: Second particle of each pair.
+        r0: Reference rest distance of each pair [cm]; only reference pairs (r0 > 0) act.
+        x: Current positions (n, 3) [cm].
+        x0: Reference positions (n, 3) [cm].
+        g: (n, 9) G_i = a_i w_i rho_F,i F_i^-T A_i^-1 row-major, 0 where rho_eff does not
+            count [g/us^2].
+        q: (n,) q_i = a_i w_i (rho_F,i - rho0_i), 0 where rho_eff does not count
+            [g cm2/us^2].
+        force: (n, 3) accumulates the forces [g cm/us^2].
+    """
+    for p in range(pi.shape[0]):
+        if r0[p] <= 0.0:
+            continue
+        i, j = pi[p], pj[p]
+        d0 = x0[j, 0] - x0[i, 0]
+        d1 = x0[j, 1] - x0[i, 1]
+        d2 = x0[j, 2] - x0[i, 2]
+        for a in range(3):
+            fa = ((g[i, 3 * a] + g[j, 3 * a]) * d0 + (g[i, 3 * a + 1] + g[j, 3 * a + 1]) * d1
+                  + (g[i, 3 * a + 2] + g[j, 3 * a + 2]) * d2)
+            force[j, a] += fa
+            force[i, a] -= fa
+        qs = q[i] + q[j]
+        if qs == 0.0:
+            continue
+        ex, ey, ez = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2]
+        r = np.sqrt(ex * ex + ey * ey + ez * ez)
+        phi, dphi = _fade(r / r0[p])
+        if dphi == 0.0 or phi == 0.0:
+            continue  # (phi = 0 makes w = 0 and q = 0 at both ends)
+        c = qs * dphi / (phi * r0[p] * r)
+        force[j, 0] -= c * ex
+        force[j, 1] -= c * ey
+        force[j, 2] -= c * ez
+        force[i, 0] += c * ex
+        force[i, 1] += c * ey
+        force[i, 2] += c * ez

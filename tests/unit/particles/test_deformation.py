@@ -1,0 +1,141 @@
+"""Deformation-gradient density on hand-made BCC arrays: no mesh, no communicator."""
+
+import numpy as np
+import pytest
+
+from hybrid_fx.particles import deformation, kernels
+from hybrid_fx.particles.neighbours import neighbour_pairs
+from tests.unit.particles.test_kernels import BETA, RHO0, bcc_block
+
+
+def _pairs(b):
+    x0 = b["x"]
+    pairs = neighbour_pairs(x0, cutoff=2.5 * b["h"].max(), num_owned=len(x0), kind=b["kind"],
+                            key=b["key"], ref_keys=b["ref_keys"], ref_rest=b["ref_rest"])
+    a_sum, count = np.zeros((len(x0), 3, 3)), np.zeros(len(x0), np.int64)
+    deformation.bond_sums(*pairs, x0, x0, a_sum, count)
+    return pairs, *deformation.stencil_inverse(a_sum, count, b["nhat"])
+
+
+def gradient_density(b, x, pairs=None):
+    """(rho_eff, eq 4 density, usable, w rho_F, w (rho_F - rho0), F^-T) at positions x."""
+    x0, n = b["x"], len(b["x"])
+    (pairs, a_inv, usable) = _pairs(b) if pairs is None else pairs
+    x = np.ascontiguousarray(x)
+    rho_k, contact = b["rho0"].copy(), np.zeros(n)
+    kernels.kernel_density(*pairs, x, b["rho0"], b["h"], b["nhat"], BETA, rho_k, contact)
+    bsum, count = np.zeros((n, 3, 3)), np.zeros(n, np.int64)
+    deformation.bond_sums(*pairs, x, x0, bsum, count)
+    w = np.ones(n)
+    deformation.stretch_weights(*pairs, x, w)
+    rho_f, weighted, excess, f_inv_t = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3, 3))
+    deformation.gradient_density(bsum, a_inv, usable, count, b["nhat"], w, b["rho0"], rho_k,
+                                 rho_f, weighted, excess, f_inv_t)
+    return rho_f, rho_k, usable, weighted, excess, f_inv_t
+
+
+def test_edges_and_corners_keep_the_kernel_faces_and_interior_use_the_gradient():
+    # A 3^3-cell block: corner particles on a body edge or corner have bonds in a plane or
+    # a line (singular A); face, interior and every centre particle have a full stencil.
+    b = bcc_block(3)
+    _, _, usable, *_ = gradient_density(b, b["x"])
+    x = b["x"]
+    on_side = np.sum((np.isclose(x, 0.0) | np.isclose(x, 0.3)), axis=1)
+    assert np.array_equal(usable, on_side <= 1)
+
+
+@pytest.mark.parametrize("lam", [0.9, 0.7, 0.5])
+def test_rho_is_exact_under_uniaxial_strain_where_eq_4_reads_low(lam):
+    # Given compression by lambda along z, Then rho_F = rho0 / lambda to round-off for every
+    # usable particle, and the eq 4 kernel reads the DESIGN.md prediction (3/(2+l^2))^(3/2).
+    b = bcc_block(3)
+    x = b["x"] * np.array([1.0, 1.0, lam])
+    rho_f, rho_k, usable, *_ = gradient_density(b, x)
+    np.testing.assert_allclose(rho_f[usable], RHO0 / lam, rtol=1e-12)
+    interior = b["kind"] == 1
+    np.testing.assert_allclose(rho_k[interior], RHO0 * (3 / (2 + lam**2)) ** 1.5, rtol=1e-12)
+    assert np.all(rho_f[usable] > rho_k[usable])
+
+
+def test_rotation_and_isochoric_shear_leave_rho_f_at_rho0():
+    # det F = 1 for a rigid rotation and for simple shear: rho_F does not count (0), so the
+    # density falls back to eq 4 (rho0 under the rotation).
+    b = bcc_block(3)
+    t = 0.4
+    rot = np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
+    rho_f, rho_k, *_ = gradient_density(b, b["x"] @ rot.T)
+    assert np.all(rho_f == 0.0)
+    np.testing.assert_allclose(rho_k, RHO0, rtol=1e-12)
+    shear = np.array([[1, 0, 0.2], [0, 1, 0], [0, 0, 1]])
+    rho_f, _, usable, *_ = gradient_density(b, b["x"] @ shear.T)
+    assert usable.any() and np.all(rho_f == 0.0)
+
+
+def test_uniform_compression_gives_rho0_over_lambda_cubed():
+    b = bcc_block(3)
+    lam = 0.8
+    rho_f, rho_k, usable, *_ = gradient_density(b, lam * b["x"])
+    # Both densities are exact here, so rho_F exceeds eq 4 only by round-off, if at all.
+    np.testing.assert_allclose(np.maximum(rho_f, rho_k)[usable], RHO0 / lam**3, rtol=1e-12)
+
+
+def _energy_and_forces(b, x, coef, pairs):
+    """U = sum_i c_i rho_i (reference density, eq 4 or rho_eff) and -dU/dx from the kernels."""
+    n = len(x)
+    rho_f, rho_k, _, weighted, excess, f_inv_t = gradient_density(b, x, pairs)
+    rho = np.where(rho_f > 0, rho_f, rho_k)
+    a_inv = pairs[1]
+    g = ((coef * weighted)[:, None, None] * (f_inv_t @ a_inv)).reshape(n, 9)
+    force = np.zeros((n, 3))
+    deformation.bond_forces(*pairs[0], np.ascontiguousarray(x), b["x"], g, coef * excess, force)
+    a_ref = np.where(rho_f > 0, 0.0, coef)
+    zeros = [np.zeros(n) for _ in range(4)]
+    kernels.pair_forces(*pairs[0], np.ascontiguousarray(x), np.zeros((n, 3)), b["rho0"], b["h"],
+                        b["nhat"], 0.0, coef, a_ref, np.ones(n), np.ones(n), np.ones(n),
+                        np.ones(n), 0.0, 0.0, 0.0, force, *zeros)
+    return float(coef @ rho), force, rho_f
+
+
+def test_forces_are_the_gradient_of_the_reference_density_with_stretched_bonds():
+    # Given a block compressed 30% along z with one corner pulled out so that its bonds are
+    # in the fade range (1.1 < r/r0 < 1.2) and some particles' rho_eff is weighted down,
+    # When U = sum c_i rho_i is differenced, Then the kernels' forces match to 1e-6.
+    rng = np.random.default_rng(5)
+    b = bcc_block(2)
+    pairs = _pairs(b)
+    x = b["x"] * np.array([1.0, 1.0, 0.7]) + rng.normal(0, 2e-4, b["x"].shape)
+    corner = 13  # the centre vertex of the 3^3 corner grid: 8 bonds
+    x[corner] += np.array([0.0, 0.0, 0.03])
+    coef = rng.uniform(0.5, 1.5, len(x))
+    _, force, rho_f = _energy_and_forces(b, x, coef, pairs)
+    w = np.ones(len(x))
+    deformation.stretch_weights(*pairs[0], np.ascontiguousarray(x), w)
+    faded = (w > 0) & (w < 1) & (rho_f > 0)
+    assert faded.any(), "no particle in the fade range"
+    for k in [corner, *np.flatnonzero(faded)[:3], *np.flatnonzero(b["kind"] == 1)[:2]]:
+        for d in range(3):
+            e = 1e-7
+            xp, xm = x.copy(), x.copy()
+            xp[k, d] += e
+            xm[k, d] -= e
+            g = (_energy_and_forces(b, xp, coef, pairs)[0]
+                 - _energy_and_forces(b, xm, coef, pairs)[0]) / (2 * e)
+            assert force[k, d] == pytest.approx(-g, rel=1e-6, abs=1e-6 * np.abs(force).max())
+
+
+def test_bond_forces_are_equal_and_opposite_and_torque_free():
+    # Given a deformed block with random pressure factors a_i, Then the forces (eq 4 and
+    # rho_eff terms) sum to zero and so do their moments about the origin.
+    rng = np.random.default_rng(3)
+    b = bcc_block(2)
+    x0 = b["x"]
+    n = len(x0)
+    x = x0 @ np.diag([0.9, 0.95, 0.7]) + rng.normal(0, 1e-3, x0.shape)
+    x[13] += np.array([0.0, 0.0, 0.03])  # bonds in the fade range: the central part acts
+    coef = rng.uniform(1e-5, 1e-4, n)
+    _, force, rho_f = _energy_and_forces(b, x, coef, _pairs(b))
+    assert np.count_nonzero(rho_f) > 0
+    scale = np.abs(force).sum()
+    assert scale > 0
+    np.testing.assert_allclose(force.sum(axis=0), 0.0, atol=1e-14 * scale)
+    np.testing.assert_allclose(np.cross(x, force).sum(axis=0), 0.0, atol=1e-13 * scale)
