@@ -89,6 +89,9 @@ class ParticleModel:
         if density not in DENSITY_MODELS:
             raise ValueError(f"density must be one of {DENSITY_MODELS}, got {density!r}")
         self.density = density
+        #: The first non-finite derived field seen (text for the blow-up diagnosis), or "".
+        self.first_bad_field = ""
+        self._last_x: npt.NDArray[np.float64] | None = None  # positions at the last evaluation
         # A^-1 and usable stencils of the deformation-gradient density, set at rest.
         self._a_inv: npt.NDArray[np.float64] | None = None
         self._usable = np.zeros(particles.size_local, dtype=bool)
@@ -303,6 +306,10 @@ class ParticleModel:
         vmax = float(np.sqrt(np.max(np.einsum("ij,ij->i", v, v), initial=0.0)))
         if vmax > 0.0:
             self.dt_travel = min(self.dt_travel, 0.5 * self.skin / vmax)
+        self._note_bad_fields(t, y, {"density": rho_o, "pressure": p, "temperature": theta,
+                                     "sound speed": c, "force": force[:n, 0] + force[:n, 1]
+                                     + force[:n, 2]})
+        self._last_x = x
         self.evaluations += 1
         out = np.empty_like(y)
         out[:, :3] = v
@@ -329,12 +336,55 @@ class ParticleModel:
         return rho_f, weighted, excess, f_inv_t
 
     def _check_finite(self, t: float, y: npt.NDArray[np.float64]) -> None:
+        """Raise NumericalBlowUp on every rank if any owned state is not finite; collective.
+
+        The diagnosis names the particle (lowest key), the quantity, its body and material,
+        and the first non-finite derived field seen in an earlier evaluation, if any.
+        """
         bad = ~np.all(np.isfinite(y), axis=1)
         first = int(self.particles.key[np.argmax(bad)]) if bad.any() else -1
-        worst = self.comm.allreduce(first if first >= 0 else np.iinfo(np.int64).max, op=MPI.MIN)
-        if worst != np.iinfo(np.int64).max:
-            raise NumericalBlowUp(
-                f"non-finite position, momentum or entropy of particle {worst} at t = {t:.6g} us")
+        none = np.iinfo(np.int64).max
+        worst = self.comm.allreduce(first if first >= 0 else none, op=MPI.MIN)
+        if worst == none:
+            return
+        here = np.flatnonzero(self.particles.key == worst)
+        detail = ""
+        if here.size:
+            i = int(here[0])
+            cols = ~np.isfinite(y[i])
+            what = " and ".join(name for name, c in (("position", cols[:3].any()),
+                                                     ("momentum", cols[3:6].any()),
+                                                     ("entropy", cols[6])) if c)
+            detail = (f"non-finite {what} of particle {worst} at t = {t:.6g} us (body "
+                      f"{int(self.particles.body[i])}, material "
+                      f"{int(self.particles.material[i])}")
+            if self._last_x is not None:
+                detail += f", last position {np.array2string(self._last_x[i], precision=4)} cm"
+            detail += ")"
+        text = self.comm.allreduce(detail, op=MPI.MAX)  # the owner's text (others send "")
+        first_field = self.comm.allreduce(self.first_bad_field, op=MPI.MAX)
+        if first_field:
+            text += f"; first non-finite derived field: {first_field}"
+        raise NumericalBlowUp(text)
+
+    def _note_bad_fields(self, t: float, y: npt.NDArray[np.float64],
+                         fields: dict[str, npt.NDArray[np.float64]]) -> None:
+        """Remember the first non-finite derived field (local; reported by _check_finite)."""
+        if self.first_bad_field:
+            return
+        for name, f in fields.items():
+            bad = ~np.isfinite(f)
+            if bad.any():
+                i = int(np.argmax(bad))
+                self.first_bad_field = (
+                    f"{name} of particle {int(self.particles.key[i])} at t = {t:.6g} us "
+                    f"(density {self._fmt(fields['density'][i])} g/cm3, entropy variable "
+                    f"{self._fmt(y[i, 6])})")
+                return
+
+    @staticmethod
+    def _fmt(v: float) -> str:
+        return f"{float(v):.6g}"
 
     def take_step_bounds(self) -> tuple[float, float]:
         """Global (stable step, skin travel step) since the last call [us]; collective.
@@ -384,6 +434,22 @@ class ParticleModel:
         # X' = X (1 + de / (c_v theta)): the exact credit in the entropy variable.
         out[:, 6] *= 1.0 + released / (m * self.cv * theta)
         return out
+
+    def extremes(self, y: npt.NDArray[np.float64]) -> str:
+        """The fastest and the hottest particle of state y, as text; collective.
+
+        Uses the temperatures of the last evaluation, which must have been at this state.
+        """
+        assert self.fields is not None
+        speed = np.linalg.norm(y[:, 3:6], axis=1) / self.particles.mass
+        local = []
+        for values in (speed, self.fields.temperature):
+            k = int(np.argmax(values)) if values.size else -1
+            local.append((float(values[k]), int(self.particles.key[k])) if k >= 0
+                         else (-np.inf, -1))
+        fast, hot = (max(r[j] for r in self.comm.allgather(local)) for j in range(2))
+        return (f"fastest particle {fast[1]} at {fast[0] * 10:.4g} km/s, hottest particle "
+                f"{hot[1]} at {hot[0] * 1000:.4g} K")
 
     def momentum(self, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Global linear momentum [g cm/us]; collective."""

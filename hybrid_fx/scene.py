@@ -71,6 +71,8 @@ class Numerics:
         viscosity_quadratic: Quadratic numerical viscosity coefficient (C1 term) [-].
         conduction: Numerical conduction coefficient (eq 30) [-].
         max_steps: Upper bound on steps; the run stops with an error when reached.
+        energy_alarm: Relative drift of the total energy at which the run stops as diverged
+            (checked every 100 steps; 0 turns the check off) [-].
         density: Reference density of the particles: "kernel" (eq 4) or
             "deformation_gradient" (max of eq 4 and rho0 / det F of the least-squares
             deformation gradient; exact under uniaxial strain, docs/method.md).
@@ -82,6 +84,7 @@ class Numerics:
     viscosity_quadratic: float = 1.0
     conduction: float = 0.1
     max_steps: int = 1_000_000
+    energy_alarm: float = 0.25
     density: str = "kernel"
 
 

@@ -18,6 +18,9 @@ from hybrid_fx.scene import Scene
 from hybrid_fx.solvers.integrator import Integrator
 
 log = logging.getLogger("hybrid_fx")
+#: Steps between checks of the total energy against numerics.energy_alarm (one extra
+#: right-hand side evaluation each: about 0.5% of the work with RK 2a).
+ALARM_STEPS = 100
 
 
 @dataclass
@@ -99,6 +102,24 @@ def _totals(sim: Simulation, y: np.ndarray) -> dict[str, Any]:
             "momentum": sim.model.momentum(y), "momentum_scale": scale, "mass": mass}
 
 
+def _check_energy(sim: Simulation, start: dict[str, Any], alarm: float) -> None:
+    """Stop (NumericalBlowUp) if the total energy drifted by more than ``alarm``; collective.
+
+    A run can go wrong without a NaN: a step too long at first contact pumps energy in
+    (docs/stability.md). The diagnosis gives the drift, the time and the extreme particles.
+    """
+    integ = sim.integrator
+    y = integ.state()
+    integ.evaluate()
+    total = sum(sim.model.energies(y))
+    drift = abs(total - start["total"]) / abs(start["total"])
+    if drift > alarm:
+        raise NumericalBlowUp(
+            f"total energy drifted by {drift:.3g} of its initial value at t = "
+            f"{integ.time:.6g} us (step {integ.steps}), beyond numerics.energy_alarm = "
+            f"{alarm:g}; {sim.model.extremes(y)}")
+
+
 def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
         progress: bool = True, petsc_options: dict[str, str] | None = None,
         max_steps: int | None = None) -> dict[str, Any]:
@@ -139,6 +160,7 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     next_frame = scene.output_interval
     bar = _progress(comm, scene.end_time, enabled=progress)
     status, diagnosis = "completed", None
+    alarm = scene.numerics.energy_alarm
     solve0 = time.perf_counter()
     try:
         while integ.time < scene.end_time * (1 - 1e-12):
@@ -152,6 +174,8 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
             dt = integ.step(max_dt=target - integ.time)
             if bar is not None:
                 bar.update(dt)
+            if alarm > 0 and integ.steps % ALARM_STEPS == 0:
+                _check_energy(sim, start, alarm)
             if integ.time >= target * (1 - 1e-12):
                 y = integ.state()
                 integ.evaluate()

@@ -1,7 +1,8 @@
 """Problems with known answers, each a function of the resolution (cell size h [cm]).
 
 Every problem is collective on ``comm`` and returns, on every rank, a dict with
-``cell_size`` [cm], ``particles``, ``wall_s`` [s] and ``errors`` (relative, signed). The
+``cell_size`` [cm], ``particles``, ``wall_s`` [s] and ``errors`` (relative, signed). Each
+takes ``density`` ("kernel" or "deformation_gradient"; None: the scene default). The
 geometry makes the 1-D answer valid without symmetry conditions: plates many cells wide, and
 measurements in a central column before the lateral release reaches it (said per problem).
 
@@ -36,24 +37,25 @@ def _result(cell: float, particles: int, wall: float, errors: dict[str, float],
             **extra}
 
 
-def _sim(comm: MPI.Comm, doc: dict, scheme: str | None, cfl: float | None):
+def _sim(comm: MPI.Comm, doc: dict, scheme: str | None, cfl: float | None,
+         density: str | None = None):
     from hybrid_fx.solvers.run import set_up
 
     num = doc.setdefault("numerics", {})
-    if scheme is not None:
-        num["scheme"] = scheme
-    if cfl is not None:
-        num["cfl"] = cfl
+    for key, value in (("scheme", scheme), ("cfl", cfl), ("density", density)):
+        if value is not None:
+            num[key] = value
     return set_up(comm, parse_scene(doc))
 
 
 def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
-                  width: float = 1.6, cfl: float | None = None) -> dict[str, Any]:
-    """Shock speed, peak pressure and compressed (kernel and lattice) density errors."""
+                  width: float = 1.6, cfl: float | None = None, density: str | None = None
+                  ) -> dict[str, Any]:
+    """Shock speed, peak pressure and compressed (particle and lattice) density errors."""
     from hybrid_fx.verification.planar import measure
 
     r = measure(speed_km_s=speed_km_s, cell_size_cm=cell_size, width_cm=width, cfl=cfl,
-                comm=comm)
+                density=density, comm=comm)
     s, ref = r["simulated"], r["rankine_hugoniot"]
     errors = {"shock_speed": r["rel_error"]["shock_speed"],
               "pressure": r["rel_error"]["pressure"],
@@ -63,7 +65,8 @@ def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
 
 
 def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
-                 scheme: str | None = None, cfl: float | None = None) -> dict[str, Any]:
+                 scheme: str | None = None, cfl: float | None = None,
+                 density: str | None = None) -> dict[str, Any]:
     """Front speed and stress jump of an elastic wave; ``geometry`` "uniaxial" or "bar".
 
     Uniaxial: a 1.6 cm wide, 1.2 cm thick plate, planes 1.5 and 4.5 mm below the step, a
@@ -85,7 +88,7 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
            "numerics": {"viscosity_linear": 0.0},
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": thickness,
                        "size": [size, size], "center": [0, 0, 0]}]}
-    sim = _sim(comm, doc, scheme, cfl)
+    sim = _sim(comm, doc, scheme, cfl, density)
     integ, ps = sim.integrator, sim.model.particles
     y = integ.state()
     upper = ps.x[:, 2] > 0.0
@@ -124,8 +127,8 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
                    steps=integ.steps, expected_speed=expected)
 
 
-def uniform_compression(comm: MPI.Comm, cell_size: float, *, stretch: float = 0.9
-                        ) -> dict[str, Any]:
+def uniform_compression(comm: MPI.Comm, cell_size: float, *, stretch: float = 0.9,
+                        density: str | None = None) -> dict[str, Any]:
     """A 6 x 6 x 6 mm aluminium block scaled by ``stretch`` in every direction, then back.
 
     Positions are imposed (no time stepping), so the entropy is the initial one: density
@@ -139,7 +142,7 @@ def uniform_compression(comm: MPI.Comm, cell_size: float, *, stretch: float = 0.
            "numerics": {"viscosity_linear": 0.0, "viscosity_quadratic": 0.0},
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": 0.6,
                        "size": [0.6, 0.6], "center": [0, 0, 0]}]}
-    sim = _sim(comm, doc, None, None)
+    sim = _sim(comm, doc, None, None, density)
     model, integ = sim.model, sim.integrator
     y0 = integ.state()
     # Specific entropy of the initial state (uniform): s = c_v ln X [Mbar cm3/(g kK)].
@@ -172,7 +175,8 @@ def uniform_compression(comm: MPI.Comm, cell_size: float, *, stretch: float = 0.
 
 
 def closed_system(comm: MPI.Comm, cell_size: float, *, duration: float = 1.0,
-                  scheme: str | None = None, cfl: float | None = None) -> dict[str, Any]:
+                  scheme: str | None = None, cfl: float | None = None,
+                  density: str | None = None) -> dict[str, Any]:
     """Two 4 mm aluminium blocks, one moving onto the other at 2 km/s, for ``duration`` [us].
 
     A closed system: total energy (kinetic + stored, dissipation in entropy) and momentum
@@ -190,7 +194,7 @@ def closed_system(comm: MPI.Comm, cell_size: float, *, duration: float = 1.0,
                {"type": "plate", "name": "flyer", "material": "aluminium", "thickness": 0.4,
                 "size": [0.6, 0.6], "center": [0, 0, 0.4 + gap],
                 "velocity": {"speed": "2 km/s", "direction": [0, 0, -1]}}]}
-    sim = _sim(comm, doc, scheme, cfl)
+    sim = _sim(comm, doc, scheme, cfl, density)
     model, integ = sim.model, sim.integrator
     y = integ.state()
     integ.evaluate()

@@ -96,3 +96,26 @@ def test_divergence_stops_with_a_diagnosis_and_keeps_the_good_frames(shared_tmp)
     assert 0.0 < summary["sim_time_us"] < 0.1
     frames, bad = _frames_finite(out / "particles.h5")
     assert frames >= 1 and not bad, f"non-finite values in {bad}"
+
+
+def test_energy_alarm_stops_a_run_that_drifts_without_a_nan(shared_tmp):
+    # Given the 20 km/s scene with numerics.energy_alarm far below its real drift (1.3e-3 at
+    # 0.6 us), When it runs, Then it stops at a 100-step check after contact with status
+    # "diverged", a diagnosis giving the drift, the time and the extreme particles, and
+    # finite frames written before it.
+    comm = MPI.COMM_WORLD
+    data = tomllib.loads((EXTREME / "meteoroid_20kms.toml").read_text())
+    data["numerics"] = {**data.get("numerics", {}), "energy_alarm": 1e-6}
+    data["scene"]["end_time"] = "0.6 us"
+    out = shared_tmp / "alarm"
+    with pytest.raises(NumericalBlowUp, match="total energy drifted by") as err:
+        run(comm, parse_scene(data, "meteoroid_20kms.toml"), out, progress=False)
+    assert re.search(r"at t = [0-9.e+-]+ us \(step \d+00\)", str(err.value))
+    assert re.search(r"fastest particle \d+ at [0-9.e+]+ km/s, hottest particle \d+",
+                     str(err.value)), str(err.value)
+    if comm.rank != 0:
+        return
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "diverged" and summary["diagnosis"] == str(err.value)
+    frames, bad = _frames_finite(out / "particles.h5")
+    assert frames >= 1 and not bad

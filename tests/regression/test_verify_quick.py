@@ -22,9 +22,9 @@ def report(tmp_path_factory):
     return folder, results
 
 
-def _samples(results, name, scheme=None):
+def _samples(results, name, variant=None):
     ss = results[name]["samples"]
-    return [s for s in ss if scheme is None or s["scheme"] == scheme]
+    return [s for s in ss if variant is None or s["variant"] == variant]
 
 
 def test_report_files_are_written(report):
@@ -37,6 +37,22 @@ def test_report_files_are_written(report):
     assert "Elastic wave, uniaxial strain" in text and "| 4 | energy |" in text
     saved = json.loads((folder / "verification.json").read_text())
     assert set(saved["results"]) == set(results)
+
+
+def test_deformation_gradient_density_removes_the_kernels_uniaxial_error(report):
+    # Planar Al-Al impact at 5 km/s, 0.5 mm cells. The eq 4 kernel reads low under uniaxial
+    # strain (DESIGN.md section 5), so the shocked pressure is low; rho0 / det F is exact
+    # there. Measured (1 rank): kernel P -13.6%, particle density -4.0%, Us +21%;
+    # deformation gradient P -3.0%, density -1.7%, lattice density -1.4%, Us +4.8%.
+    _, results = report
+    (kernel,) = _samples(results, "planar_5kms", "kernel")
+    (grad,) = _samples(results, "planar_5kms", "deformation_gradient")
+    assert abs(grad["errors"]["pressure"]) < 0.05
+    assert abs(grad["errors"]["density"]) < 0.03
+    assert abs(grad["errors"]["lattice_density"]) < 0.03
+    assert abs(grad["errors"]["shock_speed"]) < 0.08
+    assert kernel["errors"]["pressure"] < -0.08  # the method's own error, still there
+    assert abs(grad["errors"]["pressure"]) < abs(kernel["errors"]["pressure"]) / 3
 
 
 def test_elastic_wave_speed_and_stress_jump_converge(report):
@@ -52,8 +68,10 @@ def test_elastic_wave_speed_and_stress_jump_converge(report):
 
 def test_uniform_compression_reads_the_eos_exactly(report):
     _, results = report
+    assert {s["variant"] for s in _samples(results, "compression")} == {
+        "kernel", "deformation_gradient"}
     for s in _samples(results, "compression"):
-        # measured 2e-15 (density), 9e-14 (pressure), 3e-15 (temperature)
+        # measured 2e-15 (density), 9e-14 (pressure), 3e-15 (temperature), both densities
         assert max(abs(v) for v in s["errors"].values()) < 1e-11
 
 

@@ -116,8 +116,37 @@ def test_a_non_finite_state_stops_with_a_diagnosis_naming_the_particle():
     victim = int(np.sort(keys)[len(keys) // 2])
     here = sim.model.particles.key == victim
     y[here, 4] = np.nan
-    with pytest.raises(NumericalBlowUp, match=f"particle {victim} at t = 0.5"):
+    with pytest.raises(NumericalBlowUp,
+                       match=rf"non-finite momentum of particle {victim} at t = 0.5 us \(body"):
         sim.model.rates(0.5, y)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_a_blow_up_names_the_first_non_finite_derived_field_before_it():
+    # Given a finite state with one particle moved onto its nearest (reference) neighbour,
+    # 1e-110 cm away, so that eq 4's (r0/r)^3 overflows, When it is evaluated, Then no error
+    # yet (the state is finite) but the model remembers which field went non-finite first;
+    # the later non-finite state's diagnosis quotes it.
+    from hybrid_fx.model import NumericalBlowUp
+
+    comm = MPI.COMM_WORLD
+    sim = set_up(comm, parse_scene(plate_scene()))
+    model = sim.model
+    y = sim.integrator.state()
+    keys = np.concatenate(comm.allgather(model.particles.key))
+    victim = int(np.sort(keys)[len(keys) // 3])
+    here = model.particles.key == victim
+    xs = np.concatenate(comm.allgather(y[:, :3]))
+    mine = xs[np.argsort(keys)][np.searchsorted(np.sort(keys), victim)]
+    d = np.linalg.norm(xs - mine, axis=1)
+    d[d == 0] = np.inf
+    y[here, :3] = xs[np.argmin(d)] + 1e-110
+    model.rates(0.0, y)
+    noted = comm.allreduce(model.first_bad_field, op=MPI.MAX)
+    assert f"of particle {victim} at t = 0 us" in noted
+    y[here, 3] = np.inf
+    with pytest.raises(NumericalBlowUp, match="first non-finite derived field: "):
+        model.rates(0.1, y)
 
 
 def test_petsc_options_choose_the_runge_kutta_scheme():
