@@ -219,8 +219,9 @@ class ParticleModel:
             a_sum = np.zeros((xl.shape[0], 3, 3))
             count = np.zeros(xl.shape[0], dtype=np.int64)
             deformation.bond_sums(self.pi, self.pj, self.r0, xl, xl, a_sum, count)
+            imbalance = deformation.stencil_imbalance(self.pi, self.pj, self.r0, xl)
             self._a_inv, self._usable = deformation.stencil_inverse(
-                a_sum[:n], count[:n], self.particles.nhat)
+                a_sum[:n], count[:n], self.particles.nhat, imbalance[:n])
         self._x_built = None  # halo copies of h are stale: rebuild at the first evaluation
         hl = self._lf[:, 2]
         touching = (~same) & ((r < 2 * hl[pi]) | (r < 2 * hl[pj]))

@@ -11,9 +11,8 @@ F_i is exact for any affine deformation, so rho_F = rho0 / lambda under uniaxial
 where the eq 4 kernel reads rho0 (3 / (2 + lambda^2))^(3/2). The particle's reference density
 is then max(eq 4 kernel, rho_F): the kernel's singular repulsion stays for a bond crushed
 out of line with its neighbours (contact, debris), and rho >= rho0 as before. rho_F counts only
-while all of the particle's reference neighbours are in its pair list and A_i is well
-conditioned (edges and corners of a body, whose bonds span fewer than three directions, keep
-the kernel).
+for particles with neighbours on all sides (not on a body's faces, edges or corners, see
+MAX_IMBALANCE) and while all their reference neighbours are in the pair list.
 
 Stretched stencils. A bond stretched past the neighbour cutoff leaves the pair list, and a
 rho_F that simply stopped counting then would jump (it gained 0.35% of the energy in one step of
@@ -56,6 +55,13 @@ from hybrid_fx.particles.kernels import REST_TOLERANCE
 #: Smallest eigenvalue ratio of A_i for which rho_F is used: bonds spanning a plane or a line
 #: (a body's edges and corners) give a singular A_i.
 MIN_CONDITION = 0.05
+#: Largest stencil imbalance |sum_j D_ij| / sum_j |D_ij| for which rho_F is used. With
+#: neighbours on all sides, sum_j D_ij = 0 and F does not depend on the particle's own
+#: position; on a body's face (neighbours on one side) F's normal column is the particle's
+#: height above its neighbours, so det F -> 0 when it sinks into their plane with its bonds
+#: only 18% short, and rho_F -> infinity (the default demo blew up so). Faces, edges and
+#: corners keep eq 4; the imbalance of interior particles of graded meshes is a few %.
+MAX_IMBALANCE = 0.2
 #: Bond stretch s = r / r0 where rho_F starts to fade, and where it is gone (below the pair
 #: list's reach of 1.25 r0, so that a bond cannot leave the list while rho_F still counts).
 TAPER_START, TAPER_END = 1.1, 1.2
@@ -82,6 +88,23 @@ def bonded_pairs(pi, pj, r0, x0, h, body, full_stencil):
     return np.where(bonded, -1.0, r0)
 
 
+def stencil_imbalance(pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
+                      r0: npt.NDArray[np.float64], x0: npt.NDArray[np.float64]
+                      ) -> npt.NDArray[np.float64]:
+    """|sum_j D_ij| / sum_j |D_ij| over each particle's reference bonds (n,); local."""
+    ref = r0 > 0.0
+    i, j = pi[ref], pj[ref]
+    d = x0[j] - x0[i]
+    n = x0.shape[0]
+    total, length = np.zeros((n, 3)), np.zeros(n)
+    np.add.at(total, i, d)
+    np.add.at(total, j, -d)
+    norm = np.linalg.norm(d, axis=1)
+    np.add.at(length, i, norm)
+    np.add.at(length, j, norm)
+    return np.linalg.norm(total, axis=1) / np.maximum(length, np.finfo(float).tiny)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def bond_sums(pi, pj, r0, x, x0, b, count):
     """Add sum_j (x_j - x_i)(X_j - X_i)^T over reference pairs to b (n, 3, 3); count bonds."""
@@ -100,7 +123,7 @@ def bond_sums(pi, pj, r0, x, x0, b, count):
 
 
 def stencil_inverse(a_sum: npt.NDArray[np.float64], count: npt.NDArray[np.int64],
-                    nhat: npt.NDArray[np.float64]
+                    nhat: npt.NDArray[np.float64], imbalance: npt.NDArray[np.float64]
                     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
     """A_i^-1 (n, 3, 3) and which particles may use rho_F; local.
 
@@ -108,9 +131,12 @@ def stencil_inverse(a_sum: npt.NDArray[np.float64], count: npt.NDArray[np.int64]
         a_sum: A_i = sum_j D_ij D_ij^T at rest [cm2], (n, 3, 3).
         count: Reference bonds found at rest.
         nhat: Reference bonds expected.
+        imbalance: |sum_j D_ij| / sum_j |D_ij| at rest: 0 for a stencil with neighbours
+            on all sides, 0.58 for a particle on a body's face.
     """
     eig = np.linalg.eigvalsh(a_sum)
-    usable = (count == np.rint(nhat).astype(np.int64)) & (eig[:, 0] > MIN_CONDITION * eig[:, 2])
+    usable = ((count == np.rint(nhat).astype(np.int64)) & (eig[:, 0] > MIN_CONDITION * eig[:, 2])
+              & (imbalance < MAX_IMBALANCE))
     inv = np.zeros_like(a_sum)
     if usable.any():
         inv[usable] = np.linalg.inv(a_sum[usable])

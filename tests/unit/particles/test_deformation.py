@@ -14,7 +14,8 @@ def _pairs(b):
                             key=b["key"], ref_keys=b["ref_keys"], ref_rest=b["ref_rest"])
     a_sum, count = np.zeros((len(x0), 3, 3)), np.zeros(len(x0), np.int64)
     deformation.bond_sums(*pairs, x0, x0, a_sum, count)
-    return pairs, *deformation.stencil_inverse(a_sum, count, b["nhat"])
+    imbalance = deformation.stencil_imbalance(*pairs, x0)
+    return pairs, *deformation.stencil_inverse(a_sum, count, b["nhat"], imbalance)
 
 
 def gradient_density(b, x, pairs=None):
@@ -34,14 +35,32 @@ def gradient_density(b, x, pairs=None):
     return rho_f, rho_k, usable, weighted, excess, f_inv_t
 
 
-def test_edges_and_corners_keep_the_kernel_faces_and_interior_use_the_gradient():
-    # A 3^3-cell block: corner particles on a body edge or corner have bonds in a plane or
-    # a line (singular A); face, interior and every centre particle have a full stencil.
+def test_surface_particles_keep_the_kernel_interior_ones_use_the_gradient():
+    # A 3^3-cell block: corner particles on a body's face, edge or corner have neighbours on
+    # one side only (imbalance 0.58 on a face; singular A on edges and corners); interior
+    # corner particles and every centre particle have neighbours all round.
     b = bcc_block(3)
     _, _, usable, *_ = gradient_density(b, b["x"])
     x = b["x"]
     on_side = np.sum((np.isclose(x, 0.0) | np.isclose(x, 0.3)), axis=1)
-    assert np.array_equal(usable, on_side <= 1)
+    assert np.array_equal(usable, on_side == 0)
+    imbalance = deformation.stencil_imbalance(*_pairs(b)[0], x)
+    face = (on_side == 1) & (b["kind"] == 0)
+    np.testing.assert_allclose(imbalance[face], 1 / np.sqrt(3), rtol=1e-12)
+    np.testing.assert_allclose(imbalance[on_side == 0], 0.0, atol=1e-12)
+
+
+def test_a_face_particle_sinking_into_its_neighbours_plane_keeps_a_finite_density():
+    # The failure that made faces use eq 4: a face particle's own F would collapse (det F
+    # -> 0) when it sinks to 90% of the way into the plane of its four neighbours.
+    b = bcc_block(3)
+    x = b["x"].copy()
+    face = np.flatnonzero((b["kind"] == 0) & np.isclose(x[:, 2], 0.3)
+                          & ~np.isclose(x[:, 0], 0.0) & ~np.isclose(x[:, 0], 0.3)
+                          & ~np.isclose(x[:, 1], 0.0) & ~np.isclose(x[:, 1], 0.3))[0]
+    x[face, 2] -= 0.9 * 0.05
+    rho_f, rho_k, *_ = gradient_density(b, x)
+    assert rho_f[face] == 0.0 and rho_k[face] < 3 * RHO0
 
 
 @pytest.mark.parametrize("lam", [0.9, 0.7, 0.5])
