@@ -15,8 +15,10 @@ from hybrid_fx.verification.planar import measure
 
 @pytest.fixture(scope="module")
 def result():
-    return measure(speed_km_s=2.0, cell_size_cm=0.04, width_cm=1.6,
-                           comm=MPI.COMM_WORLD)
+    # The eq 4 kernel's own uniaxial error is what this file pins down (the default density
+    # model replaces it; tests/regression/test_verify_quick.py checks that one).
+    return measure(speed_km_s=2.0, cell_size_cm=0.04, width_cm=1.6, density="kernel",
+                   comm=MPI.COMM_WORLD)
 
 
 def test_enough_shocked_particles(result):
