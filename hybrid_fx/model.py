@@ -415,13 +415,17 @@ class ParticleModel:
         return (self.comm.allreduce(kinetic, op=MPI.SUM),
                 self.comm.allreduce(internal, op=MPI.SUM))
 
-    def after_step(self, y: npt.NDArray[np.float64], dt: float
+    def after_step(self, y: npt.NDArray[np.float64], dt: float, t: float = np.nan
                    ) -> npt.NDArray[np.float64] | None:
         """Once-per-step element updates (plastic flow, damage); the new state or None.
 
         The stored energy they release goes to the particles' entropy exactly:
         u(rho, s + ds) - u(rho, s) = de gives ds = c_v ln(1 + de / (c_v theta)) for the EOS
         form of :mod:`hybrid_fx.eos` (theta from the step's last evaluation). Collective.
+
+        Raises:
+            NumericalBlowUp: If an element's internal state became non-finite (on every
+                rank), naming the quantity, the element and the time ``t`` [us].
         """
         if self.elements is None:
             return None
@@ -429,6 +433,9 @@ class ParticleModel:
         released = self.elements.inelastic_update(
             np.ascontiguousarray(y[:, :3]), self.fields.temperature, dt,
             v=y[:, 3:6] / self.particles.mass[:, None])
+        bad = self.comm.allreduce(self.elements.first_non_finite(), op=MPI.MAX)
+        if bad:
+            raise NumericalBlowUp(f"non-finite {bad} at t = {t:.6g} us")
         m = self.particles.mass
         theta = self.fields.temperature
         out = y.copy()

@@ -120,7 +120,7 @@ class Integrator:
             if err is not None:
                 raise err from None
             raise
-        updated = self.model.after_step(self.state(), dt)
+        updated = self.model.after_step(self.state(), dt, self.time)
         if updated is not None:
             self.x.getArray()[:] = updated.ravel()
         return dt

@@ -250,6 +250,26 @@ class ElementTerms:
         dev = D - np.trace(D, axis1=1, axis2=2)[:, None, None] * np.eye(3) / 3.0
         return np.sqrt(2.0 / 3.0 * np.einsum("eij,eij->e", dev, dev))
 
+    def first_non_finite(self) -> str:
+        """The first owned element with a non-finite internal state, as text ("" if none).
+
+        Names the quantity and the element by its centre particle's key (rank-independent);
+        local.
+        """
+        st = self.state
+        for name, values in (("plastic strain", st.Ep.reshape(len(st.eps_p), 9)),
+                             ("effective plastic strain", st.eps_p[:, None]),
+                             ("deviatoric damage", st.d[:, None]),
+                             ("normal damage", st.D[:, None]),
+                             ("peak principal stress", st.sigma_max[:, None]),
+                             ("peak tensile pressure", st.p_max[:, None])):
+            bad = ~np.all(np.isfinite(values), axis=1)
+            if bad.any():
+                e = int(np.argmax(bad))
+                return (f"{name} of the element with centre particle "
+                        f"{int(self.particles.key[self.conn[e, 8]])}")
+        return ""
+
     def inelastic_update(self, x: npt.NDArray[np.float64], theta: npt.NDArray[np.float64],
                          dt: float, v: npt.NDArray[np.float64] | None = None
                          ) -> npt.NDArray[np.float64]:

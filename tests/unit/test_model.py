@@ -155,3 +155,27 @@ def test_petsc_options_choose_the_runge_kutta_scheme():
     assert sim.integrator.scheme == "3bs"
     sim.integrator.step()
     assert sim.integrator.steps == 1
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_a_non_finite_element_state_stops_the_step_naming_the_element():
+    # Given one element's plastic strain set to NaN (on the first rank that owns elements),
+    # When the once-per-step element update runs, Then every rank raises with the quantity,
+    # the element (its centre particle's key) and the time.
+    from hybrid_fx.model import NumericalBlowUp
+
+    comm = MPI.COMM_WORLD
+    sim = set_up(comm, parse_scene(plate_scene()))
+    model = sim.model
+    integ = sim.integrator
+    integ.evaluate()
+    terms = model.elements
+    owner = comm.allreduce(comm.rank if terms.size_local else comm.size, op=MPI.MIN)
+    key = -1
+    if comm.rank == owner:
+        terms.state.Ep[0, 0, 1] = np.nan
+        key = int(model.particles.key[terms.conn[0, 8]])
+    key = comm.allreduce(key, op=MPI.MAX)
+    with pytest.raises(NumericalBlowUp, match=f"non-finite plastic strain of the element with "
+                                              f"centre particle {key} at t = 0.25 us"):
+        model.after_step(integ.state(), 1e-3, 0.25)
