@@ -54,6 +54,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="the small set the test suite runs (default: the full report)")
     v.add_argument("--out", type=Path, default=None,
                    help="report folder (default: docs, or out/verify_quick with --quick)")
+    v.add_argument("--resume", action="store_true",
+                   help="keep the samples already in OUT/verification_samples.jsonl")
     b = sub.add_parser("bench", help="measure particle-steps per second")
     b.add_argument("--particles", type=int, default=100_000, help="lattice size (default 1e5)")
     b.add_argument("--steps", type=int, default=20, help="timed steps (default 20)")
@@ -190,7 +192,7 @@ def _verify(args: argparse.Namespace) -> int:
     machine = (f"{platform.machine()} {os.cpu_count()} cores, {comm.size} rank(s), "
                f"Python {platform.python_version()}")
     command = "hybrid-fx verify" + (" --quick" if args.quick else "")
-    verify(comm, out, quick=args.quick, command=command, machine=machine)
+    verify(comm, out, quick=args.quick, command=command, machine=machine, resume=args.resume)
     if comm.rank == 0:
         log.info("report in %s", out / "verification.md")
     return 0

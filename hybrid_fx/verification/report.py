@@ -69,13 +69,15 @@ def full_set() -> list[Study]:
     """The committed report's set: four resolutions per problem."""
     planar = (0.05, 0.045, 0.04, 0.035)  # 0.06 cm leaves no shocked plateau to measure
     elastic = (0.07, 0.06, 0.05, 0.04)
+    # The 2 mm bar needs whole cells across it (0.06 cm left the far plane without a front).
+    bar = (0.07, 0.05, 0.04, 0.2 / 6)
     return [
         *(Study(f"planar_{v:g}kms", f"Planar impact, {v:g} km/s", problems.planar_impact,
                 planar, {"speed_km_s": v}, DENSITIES) for v in (2.0, 5.0, 10.0)),
         Study("elastic_uniaxial", "Elastic wave, uniaxial strain", problems.elastic_wave,
               elastic, {"geometry": "uniaxial"}, DENSITIES),
         Study("elastic_bar", "Elastic wave, slender bar", problems.elastic_wave,
-              elastic, {"geometry": "bar"}, DENSITIES),
+              bar, {"geometry": "bar"}, DENSITIES),
         Study("compression", "Uniform compression and release", problems.uniform_compression,
               (0.1, 0.07, 0.05, 0.035), variants=DENSITIES),
         Study("closed_system", "Closed system, 2 km/s collision, 1 us", problems.closed_system,
@@ -86,24 +88,57 @@ def full_set() -> list[Study]:
     ]
 
 
+def _load_records(comm: MPI.Comm, record: Path | None) -> dict[tuple, dict[str, Any]]:
+    """Samples already finished (a JSON line each), by (study, variant, cell size)."""
+    done: dict[tuple, dict[str, Any]] = {}
+    if comm.rank == 0 and record is not None and record.exists():
+        for line in record.read_text().splitlines():
+            if line.strip():
+                r = json.loads(line)
+                done[(r["study"], r["variant"], float(r["cell_size"]))] = r
+    return comm.bcast(done, root=0)
+
+
 def run_studies(comm: MPI.Comm, studies: list[Study], *,
-                log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run every study; returns {name: {"title", "samples": [...]}} on every rank."""
+                log: Callable[[str], None] | None = None,
+                record: Path | None = None) -> dict[str, Any]:
+    """Run every study; returns {name: {"title", "samples": [...]}} on every rank.
+
+    With ``record``, each finished sample is appended to that JSON-lines file (rank 0) and
+    samples already in it are not run again: an interrupted report resumes. A sample whose
+    measurement fails (RuntimeError, e.g. no wave front found at that resolution) is kept
+    as ``{"failed": message}`` and the others go on.
+    """
+    done = _load_records(comm, record)
     out: dict[str, Any] = {}
     for st in studies:
         samples = []
         for label, options in st.variants:
             for h in st.cell_sizes:
+                key = (st.name, label, float(h))
+                if key in done:
+                    samples.append(done[key])
+                    continue
                 cpu0 = time.process_time()
-                r = st.run(comm, h, **st.options, **options)
+                try:
+                    r = st.run(comm, h, **st.options, **options)
+                except RuntimeError as err:
+                    r = {"cell_size": h, "failed": str(err)}
                 # CPU seconds, summed over ranks: the cost, even on a shared machine.
                 r["cpu_s"] = comm.allreduce(time.process_time() - cpu0, op=MPI.SUM)
                 r["variant"] = label
+                r["study"] = st.name
                 samples.append(r)
-                if comm.rank == 0 and log is not None:
-                    errs = ", ".join(f"{k} {v:+.3e}" for k, v in r["errors"].items())
-                    log(f"{st.name} h = {h:g} cm {label}: {r['particles']} particles, "
-                        f"{r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU; {errs}")
+                if comm.rank == 0:
+                    if record is not None:
+                        with record.open("a") as f:
+                            f.write(json.dumps(r, default=float) + "\n")
+                    if log is not None:
+                        errs = (f"failed: {r['failed']}" if "failed" in r else ", ".join(
+                            f"{k} {v:+.3e}" for k, v in r["errors"].items()))
+                        log(f"{st.name} h = {h:g} cm {label}: "
+                            f"{r.get('particles', 0)} particles, {r.get('wall_s', 0):.1f} s "
+                            f"wall, {r['cpu_s']:.1f} s CPU; {errs}")
         out[st.name] = {"title": st.title, "samples": samples}
     return out
 
@@ -118,7 +153,8 @@ def summarise(results: dict[str, Any]) -> dict[str, Any]:
     for name, res in results.items():
         by_variant: dict[str, list[dict]] = {}
         for s in res["samples"]:
-            by_variant.setdefault(str(s["variant"]), []).append(s)
+            if "failed" not in s:
+                by_variant.setdefault(str(s["variant"]), []).append(s)
         out[name] = {}
         for variant, ss in by_variant.items():
             h = [s["cell_size"] for s in ss]
@@ -152,8 +188,9 @@ def write_report(folder: Path, results: dict[str, Any], *, command: str, machine
              "(extrapolated where below every sample; `-` where the error does not fall with "
              "h).", ""]
     for name, res in results.items():
-        ss = res["samples"]
-        keys = list(ss[0]["errors"])
+        ss = [s for s in res["samples"] if "failed" not in s]
+        failed = [s for s in res["samples"] if "failed" in s]
+        keys = list(ss[0]["errors"]) if ss else []
         lines += [f"## {res['title']}", "",
                   "| variant | h [cm] | particles | wall [s] | CPU [s] | " + " | ".join(keys)
                   + " |", "|---" * (5 + len(keys)) + "|"]
@@ -161,6 +198,9 @@ def write_report(folder: Path, results: dict[str, Any], *, command: str, machine
             lines.append(f"| {s['variant']} | {s['cell_size']:g} | {s['particles']:,} | "
                          f"{s['wall_s']:.1f} | {s['cpu_s']:.1f} | "
                          + " | ".join(f"{s['errors'][k]:+.2e}" for k in keys) + " |")
+        for s in failed:
+            lines.append(f"| {s['variant']} | {s['cell_size']:g} | - | - | {s['cpu_s']:.1f} | "
+                         f"failed: {s['failed']} |" + " |" * max(len(keys) - 1, 0))
         lines += ["", "| variant | error | order | h for 5% [cm] | CPU [s] | h for 1% [cm] "
                   "| CPU [s] |", "|---|---|---|---|---|---|---|"]
         for variant, per in summary[name].items():
@@ -193,13 +233,23 @@ def write_report(folder: Path, results: dict[str, Any], *, command: str, machine
     return md
 
 
-def verify(comm: MPI.Comm, folder: Path, *, quick: bool, command: str, machine: str
-           ) -> dict[str, Any]:
-    """Run the quick or full set and write the report into ``folder``; collective."""
+def verify(comm: MPI.Comm, folder: Path, *, quick: bool, command: str, machine: str,
+           resume: bool = False) -> dict[str, Any]:
+    """Run the quick or full set and write the report into ``folder``; collective.
+
+    Finished samples go to ``folder/verification_samples.jsonl``; with ``resume`` the
+    samples already there are kept and not run again, otherwise the file starts afresh.
+    """
     import logging
 
+    if comm.rank == 0:
+        folder.mkdir(parents=True, exist_ok=True)
+        if not resume:
+            (folder / "verification_samples.jsonl").unlink(missing_ok=True)
+    comm.Barrier()
     results = run_studies(comm, quick_set() if quick else full_set(),
-                          log=logging.getLogger("hybrid_fx").info)
+                          log=logging.getLogger("hybrid_fx").info,
+                          record=folder / "verification_samples.jsonl")
     if comm.rank == 0:
         write_report(folder, results, command=command, machine=machine)
     comm.Barrier()
