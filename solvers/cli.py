@@ -15,6 +15,7 @@ from pathlib import Path
 
 EXIT_USER_ERROR = 2
 EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130  # stopped by SIGINT/SIGTERM; the last frame and the summary are written
 
 log = logging.getLogger("hybrid_fx")
 
@@ -120,8 +121,8 @@ def _run(args: argparse.Namespace) -> int:
     from hybrid_fx.solvers.run import run
 
     try:
-        run(comm, scene, out, overwrite=args.overwrite, progress=not args.no_progress,
-            petsc_options=petsc, max_steps=args.steps)
+        summary = run(comm, scene, out, overwrite=args.overwrite, progress=not args.no_progress,
+                      petsc_options=petsc, max_steps=args.steps)
     except (OutputError, InitialContact) as err:
         if comm.rank == 0:
             print(f"hybrid-fx: error: {err}", file=sys.stderr)
@@ -130,7 +131,7 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_DIVERGED
     if comm.rank == 0:
         log.info("output in %s", out)
-    return 0
+    return EXIT_INTERRUPTED if summary["status"] == "interrupted" else 0
 
 
 def _bench(args: argparse.Namespace) -> int:

@@ -21,6 +21,8 @@ log = logging.getLogger("hybrid_fx")
 #: Steps between checks of the total energy against numerics.energy_alarm (one extra
 #: right-hand side evaluation each: about 0.5% of the work with RK 2a).
 ALARM_STEPS = 100
+#: Steps between the ranks' checks for an interrupt (SIGINT, SIGTERM).
+INTERRUPT_STEPS = 10
 
 
 @dataclass
@@ -102,6 +104,40 @@ def _totals(sim: Simulation, y: np.ndarray) -> dict[str, Any]:
             "momentum": sim.model.momentum(y), "momentum_scale": scale, "mass": mass}
 
 
+class _Interrupt:
+    """SIGINT/SIGTERM set a flag that the ranks agree on between steps (no torn output).
+
+    A signal handler only notes the signal; the run loop asks every INTERRUPT_STEPS steps
+    whether any rank got one (one small allreduce), so all ranks stop at the same step and
+    write the last frame and the summary together. Handlers are installed only in the main
+    thread and restored afterwards.
+    """
+
+    def __init__(self) -> None:
+        import signal
+        import threading
+
+        self.flag = False
+        self._old: dict[int, Any] = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._note)
+
+    def _note(self, signum: int, frame: Any) -> None:
+        self.flag = True
+
+    def agreed(self, comm: MPI.Comm) -> bool:
+        """Whether any rank was signalled; collective."""
+        return bool(comm.allreduce(int(self.flag), op=MPI.MAX))
+
+    def restore(self) -> None:
+        import signal
+
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        self._old = {}
+
+
 def _check_energy(sim: Simulation, start: dict[str, Any], alarm: float) -> None:
     """Stop (NumericalBlowUp) if the total energy drifted by more than ``alarm``; collective.
 
@@ -161,11 +197,17 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     bar = _progress(comm, scene.end_time, enabled=progress)
     status, diagnosis = "completed", None
     alarm = scene.numerics.energy_alarm
+    interrupt = _Interrupt()
     solve0 = time.perf_counter()
     try:
         while integ.time < scene.end_time * (1 - 1e-12):
             if max_steps is not None and integ.steps >= max_steps:
                 status = "step limit"
+                break
+            if integ.steps % INTERRUPT_STEPS == 0 and interrupt.agreed(comm):
+                status = "interrupted"
+                log.warning("run interrupted at t = %.6g us: writing the last frame and the "
+                            "summary", integ.time)
                 break
             if integ.steps >= scene.numerics.max_steps:
                 raise NumericalBlowUp(f"reached numerics.max_steps = "
@@ -184,6 +226,8 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     except NumericalBlowUp as err:
         status, diagnosis = "diverged", str(err)
         log.error("run stopped: %s; the output keeps the last good frame", err)
+    finally:
+        interrupt.restore()
     solve_s = time.perf_counter() - solve0
     if bar is not None:
         bar.close()
