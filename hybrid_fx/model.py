@@ -276,11 +276,14 @@ class ParticleModel:
             g = (a * weighted)[:, None, None] * np.matmul(f_inv_t, self._a_inv)
             a_ref = np.where(rho_f > 0.0, 0.0, a)
             act = np.column_stack([a, c, theta, a_ref, a * excess, g.reshape(n, 9)])
-        else:
+        elif self.comm.size > 1:
             act = np.column_stack([a, c, theta])
         if self.comm.size > 1:
             act = np.concatenate([act, self.halo.exchange(act)])
-        a_l, c_l, th_l = (np.ascontiguousarray(act[:, k]) for k in range(3))
+        if self.density == "kernel" and self.comm.size == 1:
+            a_l, c_l, th_l = a, c, theta  # no halo: skip the copies
+        else:
+            a_l, c_l, th_l = (np.ascontiguousarray(act[:, k]) for k in range(3))
         if self.density == "deformation_gradient":
             a_ref_l = np.ascontiguousarray(act[:, 3])
             q_l = np.ascontiguousarray(act[:, 4])
