@@ -311,8 +311,7 @@ class ParticleModel:
         if vmax > 0.0:
             self.dt_travel = min(self.dt_travel, 0.5 * self.skin / vmax)
         self._note_bad_fields(t, y, {"density": rho_o, "pressure": p, "temperature": theta,
-                                     "sound speed": c, "force": force[:n, 0] + force[:n, 1]
-                                     + force[:n, 2]})
+                                     "sound speed": c, "force": force[:n]})
         self._last_x = x
         self.evaluations += 1
         out = np.empty_like(y)
@@ -373,22 +372,22 @@ class ParticleModel:
 
     def _note_bad_fields(self, t: float, y: npt.NDArray[np.float64],
                          fields: dict[str, npt.NDArray[np.float64]]) -> None:
-        """Remember the first non-finite derived field (local; reported by _check_finite)."""
-        if self.first_bad_field:
+        """Remember the first non-finite derived field (local; reported by _check_finite).
+
+        Every evaluation calls this, so the common case is one sum per field: only a
+        non-finite sum (a NaN or inf somewhere) pays for the search.
+        """
+        if self.first_bad_field or np.isfinite(sum(float(f.sum()) for f in fields.values())):
             return
         for name, f in fields.items():
-            bad = ~np.isfinite(f)
+            bad = ~np.isfinite(f) if f.ndim == 1 else ~np.all(np.isfinite(f), axis=1)
             if bad.any():
                 i = int(np.argmax(bad))
                 self.first_bad_field = (
                     f"{name} of particle {int(self.particles.key[i])} at t = {t:.6g} us "
-                    f"(density {self._fmt(fields['density'][i])} g/cm3, entropy variable "
-                    f"{self._fmt(y[i, 6])})")
+                    f"(density {float(fields['density'][i]):.6g} g/cm3, entropy variable "
+                    f"{float(y[i, 6]):.6g})")
                 return
-
-    @staticmethod
-    def _fmt(v: float) -> str:
-        return f"{float(v):.6g}"
 
     def take_step_bounds(self) -> tuple[float, float]:
         """Global (stable step, skin travel step) since the last call [us]; collective.

@@ -257,6 +257,9 @@ class ElementTerms:
         local.
         """
         st = self.state
+        arrays = (st.Ep, st.eps_p, st.d, st.D, st.sigma_max, st.p_max)
+        if np.isfinite(sum(float(a.sum()) for a in arrays)):
+            return ""  # the per-step common case: one sum per array, no search
         for name, values in (("plastic strain", st.Ep.reshape(len(st.eps_p), 9)),
                              ("effective plastic strain", st.eps_p[:, None]),
                              ("deviatoric damage", st.d[:, None]),
