@@ -218,7 +218,8 @@ class ParticleModel:
             # A_i = sum D D^T of each owned particle's reference bonds, all present at rest.
             a_sum = np.zeros((xl.shape[0], 3, 3))
             count = np.zeros(xl.shape[0], dtype=np.int64)
-            deformation.bond_sums(self.pi, self.pj, self.r0, xl, xl, a_sum, count)
+            deformation.bond_sums(self.pi, self.pj, self.r0, xl, xl, a_sum, count,
+                                  np.ones(xl.shape[0]))
             imbalance = deformation.stencil_imbalance(self.pi, self.pj, self.r0, xl)
             self._a_inv, self._usable = deformation.stencil_inverse(
                 a_sum[:n], count[:n], self.particles.nhat, imbalance[:n])
@@ -327,9 +328,8 @@ class ParticleModel:
         n = self.size_local
         b = np.zeros((xl.shape[0], 3, 3))
         count = np.zeros(xl.shape[0], dtype=np.int64)
-        deformation.bond_sums(self.pi, self.pj, self.r0, xl, self._x0_l, b, count)
         w = np.ones(xl.shape[0])
-        deformation.stretch_weights(self.pi, self.pj, self.r0, xl, w)
+        deformation.bond_sums(self.pi, self.pj, self.r0, xl, self._x0_l, b, count, w)
         rho_f, weighted, excess = np.zeros(n), np.zeros(n), np.zeros(n)
         f_inv_t = np.zeros((n, 3, 3))
         deformation.gradient_density(b[:n], self._a_inv, self._usable, count[:n],

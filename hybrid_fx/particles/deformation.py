@@ -105,23 +105,6 @@ def stencil_imbalance(pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
     return np.linalg.norm(total, axis=1) / np.maximum(length, np.finfo(float).tiny)
 
 
-@numba.njit(cache=True, error_model="numpy")
-def bond_sums(pi, pj, r0, x, x0, b, count):
-    """Add sum_j (x_j - x_i)(X_j - X_i)^T over reference pairs to b (n, 3, 3); count bonds."""
-    for p in range(pi.shape[0]):
-        if r0[p] <= 0.0:
-            continue
-        i, j = pi[p], pj[p]
-        for a in range(3):
-            d = x[j, a] - x[i, a]
-            for c in range(3):
-                dd = d * (x0[j, c] - x0[i, c])
-                b[i, a, c] += dd
-                b[j, a, c] += dd
-        count[i] += 1
-        count[j] += 1
-
-
 def stencil_inverse(a_sum: npt.NDArray[np.float64], count: npt.NDArray[np.int64],
                     nhat: npt.NDArray[np.float64], imbalance: npt.NDArray[np.float64]
                     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
@@ -156,15 +139,27 @@ def _fade(s):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def stretch_weights(pi, pj, r0, x, w):
-    """Multiply w (pre-filled with 1) by phi(r / r0) of every reference bond; local."""
+def bond_sums(pi, pj, r0, x, x0, b, count, w):
+    """One pass over the reference bonds: B_i, bond counts and stretch weights; local.
+
+    Adds sum_j (x_j - x_i)(X_j - X_i)^T to b (n, 3, 3), counts each particle's bonds in
+    count, and multiplies w (pre-filled with 1) by phi(r / r0) of every bond.
+    """
     for p in range(pi.shape[0]):
         if r0[p] <= 0.0:
             continue
         i, j = pi[p], pj[p]
-        r = np.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
-                    + (x[j, 2] - x[i, 2]) ** 2)
-        phi, _ = _fade(r / r0[p])
+        r2 = 0.0
+        for a in range(3):
+            d = x[j, a] - x[i, a]
+            r2 += d * d
+            for c in range(3):
+                dd = d * (x0[j, c] - x0[i, c])
+                b[i, a, c] += dd
+                b[j, a, c] += dd
+        count[i] += 1
+        count[j] += 1
+        phi, _ = _fade(np.sqrt(r2) / r0[p])
         w[i] *= phi
         w[j] *= phi
 

@@ -13,7 +13,7 @@ def _pairs(b):
     pairs = neighbour_pairs(x0, cutoff=2.5 * b["h"].max(), num_owned=len(x0), kind=b["kind"],
                             key=b["key"], ref_keys=b["ref_keys"], ref_rest=b["ref_rest"])
     a_sum, count = np.zeros((len(x0), 3, 3)), np.zeros(len(x0), np.int64)
-    deformation.bond_sums(*pairs, x0, x0, a_sum, count)
+    deformation.bond_sums(*pairs, x0, x0, a_sum, count, np.ones(len(x0)))
     imbalance = deformation.stencil_imbalance(*pairs, x0)
     return pairs, *deformation.stencil_inverse(a_sum, count, b["nhat"], imbalance)
 
@@ -26,9 +26,8 @@ def gradient_density(b, x, pairs=None):
     rho_k, contact = b["rho0"].copy(), np.zeros(n)
     kernels.kernel_density(*pairs, x, b["rho0"], b["h"], b["nhat"], BETA, rho_k, contact)
     bsum, count = np.zeros((n, 3, 3)), np.zeros(n, np.int64)
-    deformation.bond_sums(*pairs, x, x0, bsum, count)
     w = np.ones(n)
-    deformation.stretch_weights(*pairs, x, w)
+    deformation.bond_sums(*pairs, x, x0, bsum, count, w)
     rho_f, weighted, excess, f_inv_t = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3, 3))
     deformation.gradient_density(bsum, a_inv, usable, count, b["nhat"], w, b["rho0"], rho_k,
                                  rho_f, weighted, excess, f_inv_t)
@@ -128,7 +127,8 @@ def test_forces_are_the_gradient_of_the_reference_density_with_stretched_bonds()
     coef = rng.uniform(0.5, 1.5, len(x))
     _, force, rho_f = _energy_and_forces(b, x, coef, pairs)
     w = np.ones(len(x))
-    deformation.stretch_weights(*pairs[0], np.ascontiguousarray(x), w)
+    deformation.bond_sums(*pairs[0], np.ascontiguousarray(x), b["x"], np.zeros((len(x), 3, 3)),
+                          np.zeros(len(x), np.int64), w)
     faded = (w > 0) & (w < 1) & (rho_f > 0)
     assert faded.any(), "no particle in the fade range"
     for k in [corner, *np.flatnonzero(faded)[:3], *np.flatnonzero(b["kind"] == 1)[:2]]:
