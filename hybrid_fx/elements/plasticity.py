@@ -1,4 +1,4 @@
-"""Yield stress (eq 21) and the one-step plastic strain increment (eqs 16-20, 22); pure numpy.
+"""Yield stress (eq 21) and the one-step plastic strain increment (eqs 16-20, 22); pure.
 
 Per element, with S the eq 19 stress (1 - d) 2 mu Ee and Cp = I + 2 Ep:
 
@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import enum
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -110,26 +111,58 @@ def plastic_increment(
         dlambda: (n,) eq 22 multipliers [-], >= 0, so that sqrt(dEp:dEp/2) = dlambda; set to 0
             where A = 0 (an isotropic Cp S + S Cp has no flow direction, so nothing flows).
     """
-    S = np.asarray(S, dtype=np.float64)
-    Ep = np.asarray(Ep, dtype=np.float64)
-    Y = np.asarray(Y, dtype=np.float64)
-    mu = np.asarray(mu, dtype=np.float64)
-    d = np.asarray(d, dtype=np.float64)
-    eye = np.eye(3)
-    cp = eye + 2.0 * Ep
-    cps = cp @ S
-    sym = cps + np.swapaxes(cps, -1, -2)  # Cp S + S Cp, as S and Cp are symmetric
-    W = sym - np.trace(sym, axis1=-2, axis2=-1)[..., None, None] / 3.0 * eye
-    cpw = cp @ W
-    A = cpw + np.swapaxes(cpw, -1, -2)  # Cp W + W Cp
-    tau = effective_stress(S)
-    over = np.maximum(tau - Y, 0.0)
-    modulus = (1.0 - d) * 2.0 * mu
-    flowing = (over > 0.0) & (modulus > 0.0)
-    dlambda = np.where(flowing, over / np.where(flowing, modulus, 1.0), 0.0)
-    norm = np.sqrt(0.5 * np.einsum("...ij,...ij->...", A, A))
-    scale = np.where(norm > 0.0, dlambda / np.where(norm > 0.0, norm, 1.0), 0.0)
-    return scale[..., None, None] * A, np.where(norm > 0.0, dlambda, 0.0)
+    S = np.ascontiguousarray(S, dtype=np.float64)
+    lead = S.shape[:-2]
+    S = S.reshape(-1, 3, 3)
+    n = S.shape[0]
+    Ep = np.ascontiguousarray(np.broadcast_to(Ep, lead + (3, 3)), dtype=np.float64)
+    Y, mu, d = (np.ascontiguousarray(np.broadcast_to(a, lead), dtype=np.float64).reshape(n)
+                for a in (Y, mu, d))
+    dEp, dlambda = np.zeros((n, 3, 3)), np.zeros(n)
+    # tau as effective_stress computes it, so that "tau > Y" means the same here as in the
+    # callers that select the yielding elements with it.
+    _plastic_increment_kernel(S, effective_stress(S), Ep.reshape(n, 3, 3), Y, mu, d, dEp,
+                              dlambda)
+    return dEp.reshape(lead + (3, 3)), dlambda.reshape(lead)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _plastic_increment_kernel(S, tau, Ep, Y, mu, d, dEp, dlambda):
+    """:func:`plastic_increment` element by element, into zeroed dEp and dlambda; local."""
+    cp = np.empty((3, 3))
+    sym = np.empty((3, 3))
+    A = np.empty((3, 3))
+    for e in range(S.shape[0]):
+        for i in range(3):
+            for j in range(3):
+                cp[i, j] = 2.0 * Ep[e, i, j] + (1.0 if i == j else 0.0)
+        over = tau[e] - Y[e]
+        modulus = (1.0 - d[e]) * 2.0 * mu[e]
+        if not (over > 0.0 and modulus > 0.0):
+            continue
+        for i in range(3):  # Cp S + S Cp = (Cp S) + (Cp S)^T for symmetric S and Cp
+            for j in range(3):
+                sym[i, j] = 0.0
+                for k in range(3):
+                    sym[i, j] += cp[i, k] * S[e, k, j] + cp[j, k] * S[e, k, i]
+        third = (sym[0, 0] + sym[1, 1] + sym[2, 2]) / 3.0
+        for i in range(3):
+            sym[i, i] -= third  # now W (eq 18)
+        a2 = 0.0
+        for i in range(3):  # A = Cp W + W Cp = (Cp W) + (Cp W)^T, W symmetric
+            for j in range(3):
+                s = 0.0
+                for k in range(3):
+                    s += cp[i, k] * sym[k, j] + cp[j, k] * sym[k, i]
+                A[i, j] = s
+                a2 += s * s
+        norm = np.sqrt(0.5 * a2)
+        if norm > 0.0:
+            dl = over / modulus
+            dlambda[e] = dl
+            for i in range(3):
+                for j in range(3):
+                    dEp[e, i, j] = dl / norm * A[i, j]
 
 
 class EffectiveStrain(enum.Enum):

@@ -22,7 +22,7 @@ import numpy.typing as npt
 from mpi4py import MPI
 
 from hybrid_fx.elements import damage as dmg
-from hybrid_fx.elements.hexahedron import reference_gradients, shear_forces, shear_kernel
+from hybrid_fx.elements.hexahedron import reference_gradients, shear_kernel
 from hybrid_fx.elements.plasticity import (
     effective_plastic_strain_increment,
     effective_stress,
@@ -56,6 +56,31 @@ def _scatter_add(index, values, out):
     for k in range(index.shape[0]):
         for c in range(values.shape[1]):
             out[index[k], c] += values[k, c]
+
+
+@numba.njit(cache=True)
+def _scatter_scaled(conn, f_shear, f_tension, fcentre, keep2, keep1, out):
+    """out[corner] += keep2 f_shear + keep1 f_tension, out[centre] += keep1 fcentre; local.
+
+    The element forces after a damage increment at fixed positions: U2 scales by keep2 and
+    U1 by keep1, so their gradients do too.
+    """
+    for e in range(conn.shape[0]):
+        for k in range(8):
+            for c in range(3):
+                out[conn[e, k], c] += keep2[e] * f_shear[e, k, c] + keep1[e] * f_tension[e, k, c]
+        for c in range(3):
+            out[conn[e, 8], c] += keep1[e] * fcentre[e, c]
+
+
+@numba.njit(cache=True)
+def _element_means(conn, values, out):
+    """out[e] = mean of values over the element's 9 particles; local."""
+    for e in range(conn.shape[0]):
+        s = 0.0
+        for k in range(9):
+            s += values[conn[e, k]]
+        out[e] = s / 9.0
 
 
 def _steps(*, history_max, threshold, n_f, damage):
@@ -148,6 +173,8 @@ class ElementTerms:
         self._f = create_vector([(particles.index_map, 4)])
         self.temperature = np.full(self.cells.size, 0.298)  # element mean theta [kK]
         self.energy_local = 0.0
+        #: (owned x, owned forces, energy_local) after the last inelastic update.
+        self._cached: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float] | None = None
         self.plastic_work = 0.0
         self.damage_energy = 0.0
 
@@ -197,11 +224,12 @@ class ElementTerms:
         return np.array(self._f.getArray(readonly=True), dtype=np.float64).reshape(-1, 4)
 
     # -- forces -------------------------------------------------------------------------
-    def _kinematics(self, xg: npt.NDArray[np.float64], *, tension: bool = True):
-        """Per element: shear and tension energies, corner and centre forces, S, J.
+    def _kinematics(self, xg: npt.NDArray[np.float64], *, split: bool = False):
+        """Per element: tension and shear energies, corner and centre forces, S, J.
 
-        Calls the compiled kernels directly on buffers kept between calls (this is the hot
-        path: twice per step and once more per step for the inelastic update).
+        Returns (e1, e2, fcorner, fcentre, S, J); with ``split`` the corner forces come as
+        two arrays, shear then tension: (e1, e2, f_shear, f_tension, fcentre, S, J). Calls
+        the compiled kernels directly on buffers kept between calls (this is the hot path).
         """
         n = self.size_local
         if not hasattr(self, "_buf"):
@@ -212,17 +240,27 @@ class ElementTerms:
         active = st.active
         e2, f, S, F = np.zeros(n), np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
         shear_kernel(x, self.B, self.V0, self.mu, st.d, st.Ep, active, e2, f, S, F)
-        if not tension:
-            return e2, S
         e1, fc, J = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 6))
-        tension_kernel(x, xc, self.V0p, self.kappa, st.D, active, e1, f, fc, J)
+        ft = np.zeros((n, 8, 3)) if split else f
+        tension_kernel(x, xc, self.V0p, self.kappa, st.D, active, e1, ft, fc, J)
+        if split:
+            return e1, e2, f, ft, fc, S, J
         return e1, e2, f, fc, S, J
 
     def forces(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Element forces -d(U1 + U2)/dc on the owned particles (n, 3); collective.
 
-        Also sets :attr:`energy_local`, this rank's element stored energy [Mbar cm3].
+        Also sets :attr:`energy_local`, this rank's element stored energy [Mbar cm3]. At the
+        positions of the last inelastic update (every step's first evaluation) the forces
+        that update left are returned without recomputing them; the ranks agree on that.
         """
+        hit = self._cached is not None and np.array_equal(x, self._cached[0])
+        if self.comm.size > 1:  # a rank at rest could match alone: decide together
+            hit = bool(self.comm.allreduce(int(hit), op=MPI.MIN))
+        if hit:
+            assert self._cached is not None
+            self.energy_local = self._cached[2]
+            return self._cached[1].copy()
         xg = self._ghosted(x)
         e1, e2, fcorner, fcentre, _, _ = self._kinematics(xg)
         self.energy_local = float(e1.sum() + e2.sum())
@@ -287,8 +325,9 @@ class ElementTerms:
         st, p = self.state, self.props
         xg = self._ghosted(x)
         thg = self._ghosted(np.repeat(theta[:, None], 3, axis=1))[:, 0]
-        e1, e2_before, _, _, S, J = self._kinematics(xg)
-        theta_e = thg[self.conn].mean(axis=1)
+        e1, e2_before, f_shear, f_tension, fcentre, S, J = self._kinematics(xg, split=True)
+        theta_e = np.empty(self.size_local)
+        _element_means(self.conn, np.ascontiguousarray(thg), theta_e)
         self.temperature = theta_e
         st.theta_h = np.maximum(st.theta_h, np.clip(theta_e / p["melt_temperature"], 0, 1))
         rate = (self.strain_rate(x, v) if self.rate_dependent and v is not None
@@ -299,19 +338,18 @@ class ElementTerms:
                          beta1=p["strain_rate_hardening"], beta2=p["thermal_softening"])
         active = st.active
         # Only yielding elements flow; only they need the flow rule and a new shear energy.
-        flowing = np.flatnonzero(active & (effective_stress(S) > y))
+        yielding = active & (effective_stress(S) > y)
+        flowing = np.flatnonzero(yielding)
         e2 = e2_before.copy()
         if flowing.size:
             dep, _ = plastic_increment(S=S[flowing], Ep=st.Ep[flowing], Y=y[flowing],
                                        mu=self.mu[flowing], d=st.d[flowing])
             st.Ep[flowing] += dep
             st.eps_p[flowing] += effective_plastic_strain_increment(dep)
-            e2f, _, S_f, _ = shear_forces(
-                x=xg[self.conn[flowing, :8]], B=self.B[flowing], V0=self.V0[flowing],
-                mu=self.mu[flowing], d=st.d[flowing], Ep=st.Ep[flowing],
-                active=active[flowing])
-            e2[flowing] = e2f
-            S[flowing] = S_f
+            # The shear kernel with the yielding mask rewrites just their rows, from the
+            # corners _kinematics gathered.
+            shear_kernel(self._buf["x"], self.B, self.V0, self.mu, st.d, st.Ep, yielding, e2,
+                         f_shear, S, np.empty((self.size_local, 3, 3)))
         # The largest eigenvalue of S is at most its Frobenius norm sqrt(2) tau: elements
         # below the spall stress by that bound cannot pass the criterion this step.
         near = np.flatnonzero(np.sqrt(2.0) * effective_stress(S) > p["spall_stress"])
@@ -356,9 +394,16 @@ class ElementTerms:
         local = np.zeros((xg.shape[0], 4))
         local[:, 3] = np.bincount(self.conn.ravel(), weights=np.repeat(share, 9),
                                   minlength=xg.shape[0])
-        credit = self._reverse_add(local)[:, 3]
+        # The forces at x with the new state, for the next step's first evaluation: U2 and
+        # U1 scale by keep2 and keep1, and the flowing elements' shear was recomputed.
+        force = np.zeros((xg.shape[0], 3))
+        _scatter_scaled(self.conn, f_shear, f_tension, fcentre, keep2, keep1, force)
+        local[:, :3] = force
+        summed = self._reverse_add(local)
+        self._cached = (x.copy(), np.ascontiguousarray(summed[:, :3]),
+                        float((keep2 * e2).sum() + (keep1 * e1).sum()))
         self._drop_failed()
-        return credit
+        return np.ascontiguousarray(summed[:, 3])
 
     def frame(self, x: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.int64], dict]:
         """Keys and output fields of the intact elements at positions x; collective.

@@ -124,3 +124,34 @@ def test_strain_rate_of_a_uniform_shear_flow():
     v[:, 0] = gamma_dot * x[:, 2]
     rate = terms.strain_rate(x, v)
     np.testing.assert_allclose(rate, gamma_dot / np.sqrt(3), rtol=1e-10)
+
+
+def test_forces_left_by_the_inelastic_update_equal_recomputed_forces():
+    # Given two blocks colliding at 2 km/s, in the window where elements yield and fail,
+    # When each step's inelastic update leaves the forces at the new state for the next
+    # step's first evaluation (scaled by the damage, the flowing elements' shear redone),
+    # Then they equal forces computed afresh from the updated state, and so does the energy.
+    comm = MPI.COMM_WORLD
+    doc = plate_scene()
+    doc["bodies"][1]["velocity"]["speed"] = "2 km/s"
+    sim = set_up(comm, parse_scene(doc))
+    integ, terms = sim.integrator, sim.model.elements
+    integ.run_until(0.4)
+    before = terms.totals()
+    worst = 0.0
+    for _ in range(30):
+        integ.step()
+        x = np.ascontiguousarray(integ.state()[:, :3])
+        assert terms._cached is not None
+        kept, kept_energy = terms.forces(x), terms.energy_local
+        terms._cached = None
+        fresh = terms.forces(x)
+        scale = comm.allreduce(float(np.abs(fresh).max(initial=0.0)), op=MPI.MAX)
+        worst = max(worst, comm.allreduce(float(np.abs(kept - fresh).max(initial=0.0)),
+                                          op=MPI.MAX) / scale)
+        e_kept, e_fresh = comm.allreduce(kept_energy), comm.allreduce(terms.energy_local)
+        assert abs(e_kept - e_fresh) <= 1e-12 * abs(e_fresh)
+    after = terms.totals()
+    assert after["plastic_work"] > before["plastic_work"]
+    assert after["damage_energy"] > before["damage_energy"]
+    assert worst < 1e-12
