@@ -27,7 +27,7 @@ from mpi4py import MPI
 from hybrid_fx.eos import eos_arrays, stack_tables
 from hybrid_fx.halo import SpatialHalo
 from hybrid_fx.materials import Material
-from hybrid_fx.particles import deformation, kernels
+from hybrid_fx.particles import deformation, kernels, state
 from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.particles.neighbours import neighbour_pairs
 from hybrid_fx.scene import DENSITY_MODELS
@@ -156,7 +156,7 @@ class ParticleModel:
     def _needs_rebuild(self, x: npt.NDArray[np.float64]) -> bool:
         if self._x_built is None:
             return True
-        moved = float(np.max(np.sum((x - self._x_built) ** 2, axis=1), initial=0.0))
+        moved = state.max_displacement_squared(x, self._x_built)
         return bool(self.comm.allreduce(moved, op=MPI.MAX) > (0.5 * self.skin) ** 2)
 
     def _rebuild(self, x: npt.NDArray[np.float64]) -> None:
@@ -234,8 +234,9 @@ class ParticleModel:
                 f"{gap:.4g} cm apart, reach up to {self.kernel_reach:.4g} cm): move them apart")
 
     # -- right-hand side -----------------------------------------------------------------
-    def rates(self, t: float, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-        """d/dt of the blocked state (n, 7); collective on comm.
+    def rates(self, t: float, y: npt.NDArray[np.float64],
+              out: npt.NDArray[np.float64] | None = None) -> npt.NDArray[np.float64]:
+        """d/dt of the blocked state (n, 7), written into ``out`` if given; collective on comm.
 
         Raises:
             NumericalBlowUp: If a position, momentum, entropy or derived field is not finite
@@ -244,7 +245,8 @@ class ParticleModel:
         n = self.size_local
         x = np.ascontiguousarray(y[:, :3])
         m = self.particles.mass
-        v = y[:, 3:6] / m[:, None]
+        v = np.empty((n, 3))
+        vmax2 = state.velocities(y, m, v)
         self._check_finite(t, y)
         if self._needs_rebuild(x):
             self._rebuild(x)
@@ -253,7 +255,7 @@ class ParticleModel:
             xv = np.concatenate([xv, self.halo.exchange(xv)])
             xl, vl = np.ascontiguousarray(xv[:, :3]), np.ascontiguousarray(xv[:, 3:])
         else:  # no halo: skip the copies
-            xl, vl = x, np.ascontiguousarray(v)
+            xl, vl = x, v
         if self._need_pairs:
             self._pairs(xl)
         mass_l, rho0_l, h_l, nhat_l, cv_l = self._columns
@@ -308,14 +310,14 @@ class ParticleModel:
         self.dt_stable = min(self.dt_stable, kernels.stable_step(
             self.particles.h, self.particles.rho0, rho_o, c_wave, closing, damping, d.linear,
             d.quadratic, n))
-        vmax = float(np.sqrt(np.max(np.einsum("ij,ij->i", v, v), initial=0.0)))
-        if vmax > 0.0:
-            self.dt_travel = min(self.dt_travel, 0.5 * self.skin / vmax)
+        if vmax2 > 0.0:
+            self.dt_travel = min(self.dt_travel, 0.5 * self.skin / np.sqrt(vmax2))
         self._note_bad_fields(t, y, {"density": rho_o, "pressure": p, "temperature": theta,
                                      "sound speed": c, "force": force[:n]})
         self._last_x = x
         self.evaluations += 1
-        out = np.empty_like(y)
+        if out is None:
+            out = np.empty_like(y)
         out[:, :3] = v
         out[:, 3:6] = force[:n]
         theta_s = theta / np.maximum(y[:, 6], _X_MIN)
@@ -344,8 +346,11 @@ class ParticleModel:
         The diagnosis names the particle (lowest key), the quantity, its body and material,
         and the first non-finite derived field seen in an earlier evaluation, if any.
         """
-        bad = ~np.all(np.isfinite(y), axis=1)
-        first = int(self.particles.key[np.argmax(bad)]) if bad.any() else -1
+        first = -1
+        if not np.isfinite(float(y.sum())):  # one sum; search only when it is not finite
+            bad = ~np.all(np.isfinite(y), axis=1)
+            if bad.any():  # (a finite sum can overflow: then nothing is wrong)
+                first = int(self.particles.key[np.argmax(bad)])
         none = np.iinfo(np.int64).max
         worst = self.comm.allreduce(first if first >= 0 else none, op=MPI.MIN)
         if worst == none:

@@ -69,7 +69,7 @@ class Integrator:
     def _rhs(self, ts, t: float, x, f) -> None:
         try:
             y = x.getArray(readonly=True).reshape(-1, BLOCK)
-            f.getArray()[:] = self.model.rates(t, y).ravel()
+            self.model.rates(t, y, out=f.getArray().reshape(-1, BLOCK))
         except BaseException as err:  # keep the real error; PETSc only reports a code
             self._error = err
             raise
