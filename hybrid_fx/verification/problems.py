@@ -15,6 +15,8 @@ measurements in a central column before the lateral release reaches it (said per
   kernel density, pressure and temperature against the EOS on the initial isentrope.
 - :func:`closed_system`: two blocks colliding at 500 m/s inside a closed system, long run:
   drift of total energy and momentum.
+- :func:`spall`: a symmetric impact inside one plate; the peak element tension at the spall
+  plane against the impact pressure rho0 Us up, and whether elements failed.
 """
 
 from __future__ import annotations
@@ -213,3 +215,48 @@ def closed_system(comm: MPI.Comm, cell_size: float, *, duration: float = 1.0,
                     "momentum": float(np.linalg.norm(p1 - p0)) / scale},
                    steps=integ.steps, sim_time_us=integ.time, scheme=integ.scheme,
                    cfl=integ.cfl)
+
+
+def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 1.6,
+          end_time: float = 1.3) -> dict[str, Any]:
+    """Peak tension where the release waves of a symmetric impact meet; failed elements.
+
+    One aluminium plate 0.6 cm thick whose upper third (the flyer) moves down at
+    ``speed_m_s``: a symmetric impact with no gap, so no contact kernel between flyer and
+    target (a free flyer's contact is softer than the bulk, docs/elements.md). The releases
+    from the two free faces meet 0.2 cm above the lower face near 1 us and put it in tension
+    rho0 Us up (up = V/2, 1-D, elastic release); by ``end_time`` [us] the lateral release
+    has not reached the central column (|x|, |y| < 1.5 mm) of a plate ``width`` [cm] wide.
+    Returns the column's peak element tensile pressure [Mbar], the analytic value, and the
+    number of failed elements (aluminium's spall stress is 0.012 Mbar).
+    """
+    from hybrid_fx.elements.pyramid import mean_tensile_pressure
+
+    wall0 = time.perf_counter()
+    doc = {"scene": {"end_time": end_time}, "resolution": {"cell_size": cell_size},
+           "bodies": [{"type": "plate", "material": "aluminium", "thickness": 0.6,
+                       "size": [width, width], "center": [0, 0, 0]}]}
+    sim = _sim(comm, doc, None, None)
+    integ, ps, terms = sim.integrator, sim.model.particles, sim.model.elements
+    y = integ.state()
+    flyer = ps.x[:, 2] > 0.1
+    y[flyer, 5] = -speed_m_s * 1e-4 * ps.mass[flyer]
+    integ.x.getArray()[:] = y.ravel()
+    peak = 0.0
+    while integ.time < end_time * (1 - 1e-12):
+        integ.step(max_dt=end_time - integ.time)
+        x = np.ascontiguousarray(integ.state()[:, :3])
+        _, _, _, _, _, J = terms._kinematics(terms._ghosted(x))  # (ghost update: collective)
+        tension = mean_tensile_pressure(J=J, V0p=terms.V0p, kappa=terms.kappa, D=terms.state.D)
+        centre = ps.x[terms.conn[:, 8]]
+        column = (np.abs(centre[:, 0]) < 0.15) & (np.abs(centre[:, 1]) < 0.15)
+        peak = max(peak, float(tension[column].max(initial=0.0)))
+    up = 0.5 * speed_m_s * 1e-4
+    al = ALUMINIUM
+    analytic = al.density * (al.bulk_sound_speed + al.hugoniot_slope * up) * up
+    peak = comm.allreduce(peak, op=MPI.MAX)
+    n = comm.allreduce(sim.model.size_local)
+    wall = comm.allreduce(time.perf_counter() - wall0, op=MPI.MAX)
+    return _result(cell_size, n, wall, {"tension": peak / analytic - 1.0},
+                   tension=peak, analytic=analytic, steps=integ.steps,
+                   failed_elements=terms.totals()["failed_elements"])

@@ -55,8 +55,9 @@ def test_elements_fail_exactly_where_tension_passed_the_spall_stress(speed):
     # Given a thin flyer on a plate, When the reflected release puts the pyramids in tension,
     # Then elements fail if and only if their tensile pressure passed aluminium's spall stress
     # (1.2 GPa, Appendix B): not at 100 m/s (tension reaches ~0.26 GPa), yes at 1 km/s.
-    # The tension reached is about a third of the analytic rho0 Us V/2 at this coarse
-    # resolution (docs/elements.md), so the threshold speed is too high: a known deviation.
+    # A free flyer's contact (eq 5) is softer than the bulk and stretches the pulse, so the
+    # tension is well below rho0 Us V/2 here (docs/elements.md); the analytic threshold is
+    # tested without a contact in tests/regression/test_spall.py.
     totals, p_max = spall_run(speed)
     spall = 0.012
     assert (totals["failed_elements"] > 0) == (p_max > spall)
