@@ -82,10 +82,12 @@ class ParticleSeries:
         folder: Output folder (must exist).
         name: Base name of the ``.xdmf`` and ``.h5`` files.
         cells: Hexahedra (elements) instead of points (particles).
+        resume_until: Go on with the series already in the folder (a restart): keep its
+            frames up to this time [us] and append after them. None starts a new series.
     """
 
     def __init__(self, comm: MPI.Comm, folder: Path, name: str = "particles", *,
-                 cells: bool = False):
+                 cells: bool = False, resume_until: float | None = None):
         self.comm = comm
         self.cells = cells
         self.xdmf = folder / f"{name}.xdmf"
@@ -94,8 +96,28 @@ class ParticleSeries:
         if comm.rank == 0:
             import h5py
 
-            with h5py.File(self.h5, "w"):
-                pass
+            if resume_until is None or not self.h5.exists():
+                with h5py.File(self.h5, "w"):
+                    pass
+            else:
+                self._frames = self._kept_frames(resume_until)
+                self._write_xdmf()
+
+    def _kept_frames(self, until: float) -> list[tuple[float, int, dict[str, tuple[int, ...]]]]:
+        """The frames on disk up to ``until`` [us]; later ones (after the checkpoint) go."""
+        import h5py
+
+        frames = []
+        with h5py.File(self.h5, "a") as f:
+            for k in range(len(f)):
+                g = f[f"step_{k}"]
+                if float(g.attrs["time_us"]) > until * (1 + 1e-12):
+                    for j in range(k, len(f)):
+                        del f[f"step_{j}"]
+                    break
+                shapes = {name: ds.shape for name, ds in g.items()}
+                frames.append((float(g.attrs["time_us"]), int(shapes["vertex"][0]), shapes))
+        return frames
 
     @property
     def last_time(self) -> float:

@@ -39,6 +39,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="override numerics.density: kernel or deformation_gradient")
     r.add_argument("--steps", type=int, default=None, metavar="N",
                    help="stop after N steps (a final frame is written)")
+    r.add_argument("--restart", action="store_true",
+                   help="go on from the checkpoint in --out (written with every frame); "
+                        "--end-time may extend the run, nothing else may change")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--petsc", default="", metavar="OPTS",
                    help="PETSc options for the TS, e.g. '-ts_rk_type 4' (prefix hfx_ is added)")
@@ -97,6 +100,7 @@ def _default_out(scene_name: str) -> Path:
 def _run(args: argparse.Namespace) -> int:
     from mpi4py import MPI
 
+    from hybrid_fx.checkpoint import CheckpointError
     from hybrid_fx.model import InitialContact, NumericalBlowUp
     from hybrid_fx.output import OutputError, configure_logging
     from hybrid_fx.scene import SceneError, load_scene
@@ -111,6 +115,9 @@ def _run(args: argparse.Namespace) -> int:
         petsc = _petsc_options(args.petsc)
         if args.steps is not None and args.steps < 1:
             raise ValueError(f"--steps: expected a positive integer, given {args.steps}")
+        if args.restart and (args.out is None or args.overwrite):
+            raise ValueError("--restart: expected --out FOLDER (the run to go on with) and "
+                             "no --overwrite")
     except (SceneError, ValueError) as err:
         if comm.rank == 0:
             print(f"hybrid-fx: error: {err}", file=sys.stderr)
@@ -121,9 +128,9 @@ def _run(args: argparse.Namespace) -> int:
     from hybrid_fx.solvers.run import run
 
     try:
-        summary = run(comm, scene, out, overwrite=args.overwrite, progress=not args.no_progress,
-                      petsc_options=petsc, max_steps=args.steps)
-    except (OutputError, InitialContact) as err:
+        summary = run(comm, scene, out, overwrite=args.overwrite, restart=args.restart,
+                      progress=not args.no_progress, petsc_options=petsc, max_steps=args.steps)
+    except (OutputError, InitialContact, CheckpointError) as err:
         if comm.rank == 0:
             print(f"hybrid-fx: error: {err}", file=sys.stderr)
         return EXIT_USER_ERROR

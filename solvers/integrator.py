@@ -89,8 +89,23 @@ class Integrator:
         return np.array(self.x.getArray(readonly=True), dtype=np.float64).reshape(-1, BLOCK)
 
     def evaluate(self) -> npt.NDArray[np.float64]:
-        """Evaluate the model at the current state (refreshes its fields); collective."""
-        return self.model.rates(self.time, self.state())
+        """Evaluate the model at the current state (refreshes its fields); collective.
+
+        The step bounds that evaluation finds are discarded: a step depends only on the
+        evaluations of the steps themselves, not on when output or checks looked at the
+        state (so a run restarted from a frame takes the steps the unbroken run took).
+        """
+        m = self.model
+        pending = (m.dt_stable, m.dt_travel)
+        rates = m.rates(self.time, self.state())
+        m.dt_stable, m.dt_travel = pending
+        return rates
+
+    def restore(self, y: npt.NDArray[np.float64], *, time: float, steps: int) -> None:
+        """Set the state (n, 7), the time [us] and the step count, as a checkpoint holds."""
+        self.x.getArray()[:] = np.asarray(y, dtype=np.float64).ravel()
+        self.ts.setTime(time)
+        self.ts.setStepNumber(steps)
 
     def step(self, *, max_dt: float = np.inf) -> float:
         """Take one step (at most ``max_dt``); returns the step; collective.
@@ -105,8 +120,8 @@ class Integrator:
 
         stable, travel = self.model.take_step_bounds()
         dt = min(self.cfl * stable, travel)
-        if not np.isfinite(dt) or dt <= 0.0:
-            self.evaluate()
+        if not np.isfinite(dt) or dt <= 0.0:  # no evaluation yet: one that counts
+            self.model.rates(self.time, self.state())
             stable, travel = self.model.take_step_bounds()
             dt = min(self.cfl * stable, travel)
         if not np.isfinite(dt) or dt <= 0.0:

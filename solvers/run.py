@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from mpi4py import MPI
 
-from hybrid_fx import output
+from hybrid_fx import checkpoint, output
 from hybrid_fx.model import Dissipation, NumericalBlowUp, ParticleModel
 from hybrid_fx.particles.lattice import build_particles
 from hybrid_fx.scene import Scene
@@ -157,48 +157,71 @@ def _check_energy(sim: Simulation, start: dict[str, Any], alarm: float) -> None:
 
 
 def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
-        progress: bool = True, petsc_options: dict[str, str] | None = None,
-        max_steps: int | None = None) -> dict[str, Any]:
+        restart: bool = False, progress: bool = True,
+        petsc_options: dict[str, str] | None = None, max_steps: int | None = None
+        ) -> dict[str, Any]:
     """Run a scene to its end time, writing XDMF/HDF5, PNG and summary.json; collective.
 
-    ``max_steps`` stops the run early (status "step limit"), with a final frame.
+    ``max_steps`` stops the run once the step count reaches it (status "step limit"), with
+    a final frame. With ``restart`` the run goes on from the checkpoint in ``out`` (written
+    with every frame) and appends to its series; its steps, times and energy error count
+    from the run's true start.
 
     Returns:
         The summary (on every rank).
 
     Raises:
         OutputError: If ``out`` exists and is not empty (before anything is computed).
+        CheckpointError: With ``restart``, if ``out`` holds no checkpoint of this scene
+            (raised on every rank before any collective call).
         NumericalBlowUp: After writing the last good frame and the summary.
     """
     wall0 = time.perf_counter()
-    output.prepare_folder(comm, out, overwrite=overwrite)
+    ckpt = checkpoint.read(out, scene) if restart else None
+    if ckpt is None:
+        output.prepare_folder(comm, out, overwrite=overwrite)
     sim = set_up(comm, scene, petsc_options=petsc_options)
     model, integ = sim.model, sim.integrator
+    before = {"wall_s": 0.0, "solve_s": 0.0, "legs": 0}
+    if ckpt is not None:
+        before = _restore(sim, ckpt)
     n_global = comm.allreduce(model.size_local, op=MPI.SUM)
     log.info("scene %s: %d particles on %d rank(s), %d material(s)", scene.name, n_global,
              comm.size, len(sim.material_names))
     log.info("active terms: %s", "; ".join(sim.active_terms()))
     log.info("time integration: PETSc TS RK '%s', CFL %.3g, to %.4g us", integ.scheme,
              integ.cfl, scene.end_time)
-    series = output.ParticleSeries(comm, out)
-    cells = (output.ParticleSeries(comm, out, "elements", cells=True)
+    until = None if ckpt is None else float(ckpt.scalars["time_us"])
+    series = output.ParticleSeries(comm, out, resume_until=until)
+    cells = (output.ParticleSeries(comm, out, "elements", cells=True, resume_until=until)
              if model.elements is not None else None)
 
-    def write_frame(y: np.ndarray) -> None:
+    def write_frame(y: np.ndarray, next_frame: float) -> None:
         series.write(integ.time, model.particles.key, frame_fields(sim, y))
         if cells is not None and model.elements is not None:
             cells.write(integ.time, *model.elements.frame(np.ascontiguousarray(y[:, :3])))
+        now = time.perf_counter()
+        _write_checkpoint(sim, out, y, start=start, next_frame=next_frame,
+                          before={**before, "wall_s": before["wall_s"] + now - wall0,
+                                  "solve_s": before["solve_s"] + now - solve0})
 
     y = integ.state()
     integ.evaluate()
-    start = _totals(sim, y)
-    write_frame(y)
-    next_frame = scene.output_interval
-    bar = _progress(comm, scene.end_time, enabled=progress)
+    solve0 = time.perf_counter()
+    if ckpt is None:
+        start = _totals(sim, y)
+        next_frame = scene.output_interval
+        write_frame(y, next_frame)
+    else:
+        start = {**ckpt.scalars["start"],
+                 "momentum": np.asarray(ckpt.scalars["start"]["momentum"])}
+        next_frame = float(ckpt.scalars["next_frame"])
+        log.info("restarted from %s at t = %.6g us, step %d", out / checkpoint.FILE,
+                 integ.time, integ.steps)
+    bar = _progress(comm, scene.end_time, start=integ.time, enabled=progress)
     status, diagnosis = "completed", None
     alarm = scene.numerics.energy_alarm
     interrupt = _Interrupt()
-    solve0 = time.perf_counter()
     try:
         while integ.time < scene.end_time * (1 - 1e-12):
             if max_steps is not None and integ.steps >= max_steps:
@@ -221,8 +244,8 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
             if integ.time >= target * (1 - 1e-12):
                 y = integ.state()
                 integ.evaluate()
-                write_frame(y)
                 next_frame += scene.output_interval
+                write_frame(y, next_frame)
     except NumericalBlowUp as err:
         status, diagnosis = "diverged", str(err)
         log.error("run stopped: %s; the output keeps the last good frame", err)
@@ -236,10 +259,12 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     if finished:
         integ.evaluate()
         if series.last_time < integ.time:
-            write_frame(y)
+            write_frame(y, next_frame)
     end = _totals(sim, y) if finished else start
-    summary = _summary(sim, start, end, n_global=n_global, solve_s=solve_s,
-                       wall_s=time.perf_counter() - wall0, status=status, diagnosis=diagnosis)
+    summary = _summary(sim, start, end, n_global=n_global, solve_s=before["solve_s"] + solve_s,
+                       wall_s=before["wall_s"] + time.perf_counter() - wall0, status=status,
+                       diagnosis=diagnosis)
+    summary["legs"] = before["legs"] + 1
     if finished:
         _picture(sim, out, y)
     output.write_summary(comm, out / "summary.json", summary)
@@ -249,6 +274,49 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     if diagnosis is not None:
         raise NumericalBlowUp(diagnosis)
     return summary
+
+
+def _write_checkpoint(sim: Simulation, out: Path, y: np.ndarray, *, start: dict[str, Any],
+                      next_frame: float, before: dict[str, Any]) -> None:
+    """The checkpoint of state y (just written as a frame); collective."""
+    model, integ = sim.model, sim.integrator
+    comm = model.comm
+    # The bounds the next step will use: global minima over this step's evaluations.
+    dt = np.empty(2)
+    comm.Allreduce(np.array([model.dt_stable, model.dt_travel]), dt, op=MPI.MIN)
+    el = model.elements
+    totals = el.totals() if el is not None else {}
+    scalars = {
+        "time_us": integ.time, "steps": integ.steps, "next_frame": next_frame,
+        "start": {**start, "momentum": np.asarray(start["momentum"]).tolist()},
+        "dt_stable": float(dt[0]), "dt_travel": float(dt[1]),
+        "plastic_work": totals.get("plastic_work", 0.0),
+        "damage_energy": totals.get("damage_energy", 0.0),
+        "max_tension": comm.allreduce(el.max_tension if el is not None else 0.0, op=MPI.MAX),
+        "wall_s": before["wall_s"], "solve_s": before["solve_s"], "legs": before["legs"] + 1,
+    }
+    checkpoint.write(comm, out, scene=sim.scene, key=model.particles.key, y=y,
+                     elements=el.checkpoint() if el is not None else None, scalars=scalars)
+
+
+def _restore(sim: Simulation, ckpt: checkpoint.Checkpoint) -> dict[str, Any]:
+    """Put the checkpoint's state into the model and the integrator; the earlier legs' times.
+
+    Local apart from what the model does on its next evaluation.
+    """
+    model, integ = sim.model, sim.integrator
+    sc = ckpt.scalars
+    integ.restore(ckpt.rows(model.particles.key), time=float(sc["time_us"]),
+                  steps=int(sc["steps"]))
+    model.dt_stable, model.dt_travel = float(sc["dt_stable"]), float(sc["dt_travel"])
+    if model.elements is not None:
+        first = model.comm.rank == 0  # the energy totals are global: one rank carries them
+        model.elements.restore(ckpt.element_key, ckpt.elements,
+                               plastic_work=sc["plastic_work"] if first else 0.0,
+                               damage_energy=sc["damage_energy"] if first else 0.0,
+                               max_tension=sc["max_tension"])
+    return {"wall_s": float(sc["wall_s"]), "solve_s": float(sc["solve_s"]),
+            "legs": int(sc["legs"])}
 
 
 def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int, solve_s: float,
@@ -341,10 +409,10 @@ def _picture(sim: Simulation, out: Path, y: np.ndarray) -> None:
                                    data["plastic_strain"], label="plastic strain")
 
 
-def _progress(comm: MPI.Comm, total: float, *, enabled: bool):
+def _progress(comm: MPI.Comm, total: float, *, start: float = 0.0, enabled: bool):
     if comm.rank != 0 or not enabled:
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="us", unit_scale=False, mininterval=1.0,
+    return tqdm(total=total, initial=start, unit="us", unit_scale=False, mininterval=1.0,
                 bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} us [{elapsed}<{remaining}]")

@@ -405,6 +405,37 @@ class ElementTerms:
         self._drop_failed()
         return np.ascontiguousarray(summed[:, 3])
 
+    def checkpoint(self) -> tuple[npt.NDArray[np.int64], dict[str, npt.NDArray[np.float64]]]:
+        """Centre-particle keys and internal state of the carried elements; local."""
+        st, n = self.state, self.size_local
+        return self.particles.key[self.conn[:, 8]], {
+            "d": st.d, "D": st.D, "Ep": st.Ep.reshape(n, 9), "eps_p": st.eps_p,
+            "theta_h": st.theta_h, "sigma_max": st.sigma_max, "p_max": st.p_max,
+            "temperature": self.temperature}
+
+    def restore(self, key: npt.NDArray[np.int64], state: dict[str, npt.NDArray[np.float64]],
+                *, plastic_work: float, damage_energy: float, max_tension: float) -> None:
+        """Take the elements' state from a checkpoint; elements it lacks had failed; local.
+
+        ``key`` (sorted) and ``state`` are :meth:`checkpoint`'s, gathered over all ranks.
+        The energy totals are global: pass them on one rank and zeros on the others.
+        """
+        mine = self.particles.key[self.conn[:, 8]]
+        at = np.minimum(np.searchsorted(key, mine), max(len(key) - 1, 0))
+        found = key[at] == mine if len(key) else np.zeros(mine.size, dtype=bool)
+        src = at[found]
+        st = self.state
+        for name in ("d", "D", "eps_p", "theta_h", "sigma_max", "p_max"):
+            getattr(st, name)[found] = state[name][src]
+        st.Ep[found] = state["Ep"][src].reshape(-1, 3, 3)
+        self.temperature[found] = state["temperature"][src]
+        st.d[~found] = 1.0
+        st.D[~found] = 1.0
+        self.plastic_work, self.damage_energy = plastic_work, damage_energy
+        self.max_tension = max_tension
+        self._cached = None
+        self._drop_failed()
+
     def frame(self, x: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.int64], dict]:
         """Keys and output fields of the intact elements at positions x; collective.
 

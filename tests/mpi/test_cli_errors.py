@@ -77,3 +77,22 @@ def test_existing_output_is_kept(tmp_path):
                cwd=tmp_path)
     assert done.returncode == 2 and "exists and is not empty" in done.stderr
     assert (out / "summary.json").read_text() == "{}"
+
+
+def test_restart_needs_a_checkpoint_of_the_same_scene(tmp_path):
+    scene = tmp_path / "ok.toml"
+    scene.write_text(BAD.replace('"-1.27 mm"', '"1.27 mm"'))
+    done = cli("run", str(scene), "--restart", cwd=tmp_path)
+    assert done.returncode == 2 and "--restart: expected --out" in done.stderr
+    (tmp_path / "empty").mkdir()
+    done = cli("run", str(scene), "--restart", "--out", "empty", cwd=tmp_path)
+    assert done.returncode == 2 and "no checkpoint" in done.stderr
+    assert "Traceback" not in done.stderr
+    done = cli("run", str(scene), "--out", "first", "--steps", "2", "--no-progress", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    other = tmp_path / "other.toml"
+    other.write_text(scene.read_text().replace("cells_through_thinnest = 2",
+                                               "cells_through_thinnest = 3"))
+    done = cli("run", str(other), "--restart", "--out", "first", cwd=tmp_path)
+    assert done.returncode == 2 and "written for another scene: cell_size" in done.stderr
+    assert "Traceback" not in done.stderr

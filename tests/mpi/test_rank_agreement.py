@@ -84,3 +84,19 @@ def test_default_demo_energy_agrees_to_1e_8_and_forms_a_debris_cloud(tmp_path):
     behind = frame["position"][:, 2] < -0.0635 - 0.3  # 3 mm behind the bumper's rear face
     assert behind.sum() > 1000
     assert np.linalg.norm(frame["velocity"][behind], axis=1).mean() > 0.2  # > 2 km/s
+
+
+def test_run_restarted_on_two_ranks_goes_on_as_the_one_rank_run(tmp_path):
+    # 50 steps on one rank, then the checkpoint's state, keyed by particle, goes on on two
+    # ranks to step 100: round-off from the other summation order only, as for 1 vs 2 ranks.
+    for ranks, steps, out, extra in ((1, "100", "whole", ()), (1, "50", "parts", ()),
+                                     (2, "100", "parts", ("--restart",))):
+        done = hybrid_fx(ranks, "run", str(DEMO), "--out", str(tmp_path / out), "--steps",
+                         steps, "--no-progress", *extra, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+    a, b = last_frame(tmp_path / "whole"), last_frame(tmp_path / "parts")
+    s = json.loads((tmp_path / "parts" / "summary.json").read_text())
+    assert s["steps"] == 100 and s["legs"] == 2 and s["ranks"] == 2
+    assert np.array_equal(a["key"], b["key"])
+    span = np.ptp(a["position"], axis=0).max()
+    assert np.abs(a["position"] - b["position"]).max() < 1e-10 * span

@@ -1,0 +1,80 @@
+"""A run restarted from its checkpoint takes the steps the unbroken run takes (issue 4).
+
+Two blocks colliding at 2 km/s (plastic flow and failure going on): one run of 60 steps
+against 30 steps, then a restart to 60. Runs serially and under mpirun (both legs on the
+same ranks; tests/mpi/test_rank_agreement.py restarts on another rank count).
+"""
+
+import dataclasses
+import json
+
+import h5py
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from hybrid_fx.checkpoint import CheckpointError, read
+from hybrid_fx.scene import parse_scene
+from hybrid_fx.solvers.run import run
+from tests.conftest import plate_scene
+
+
+def scene(**changes):
+    doc = plate_scene()
+    doc["bodies"][1]["velocity"]["speed"] = "2 km/s"
+    doc["output"] = {"interval": 0.05}
+    doc["resolution"].update(changes)
+    return parse_scene(doc)
+
+
+def folder(tmp_path_factory, name):
+    comm = MPI.COMM_WORLD
+    path = tmp_path_factory.mktemp(name) if comm.rank == 0 else None
+    return comm.bcast(path, root=0)
+
+
+def frames(path):
+    with h5py.File(path / "particles.h5", "r") as f:
+        times = [float(f[f"step_{k}"].attrs["time_us"]) for k in range(len(f))]
+        last = f[f"step_{len(f) - 1}"]
+        return times, last["key"][...], last["position"][...], last["velocity"][...]
+
+
+@pytest.fixture(scope="module")
+def legs(tmp_path_factory):
+    comm = MPI.COMM_WORLD
+    whole, parts = folder(tmp_path_factory, "whole"), folder(tmp_path_factory, "parts")
+    run(comm, scene(), whole, progress=False, max_steps=60)
+    first = run(comm, scene(), parts, progress=False, max_steps=30)
+    second = run(comm, scene(), parts, restart=True, progress=False, max_steps=60)
+    return whole, parts, first, second
+
+
+def test_restart_reproduces_the_unbroken_run(legs):
+    whole, parts, first, second = legs
+    a = json.loads((whole / "summary.json").read_text())
+    assert first["status"] == "step limit" and first["steps"] == 30
+    assert second["steps"] == a["steps"] == 60 and second["legs"] == 2
+    assert second["sim_time_us"] == pytest.approx(a["sim_time_us"], rel=1e-14)
+    assert second["failed_elements"] == a["failed_elements"] > 0
+    assert second["plastic_work"] == pytest.approx(a["plastic_work"], rel=1e-10)
+    assert second["energy_final"] == pytest.approx(a["energy_final"], rel=1e-12)
+    assert second["energy_initial"] == a["energy_initial"]  # the error counts from t = 0
+    times_a, key_a, x_a, v_a = frames(whole)
+    times_b, key_b, x_b, v_b = frames(parts)
+    # The broken run's series holds the unbroken one's frames plus the one it stopped at.
+    assert sorted(set(times_b) - set(times_a)) == [pytest.approx(first["sim_time_us"])]
+    assert set(times_a) <= set(times_b)
+    assert np.array_equal(key_a, key_b)
+    assert np.abs(x_a - x_b).max() < 1e-12  # [cm]; the blocks are 0.4 cm thick
+    assert np.abs(v_a - v_b).max() < 1e-10 * np.abs(v_a).max()
+
+
+def test_restart_refuses_another_scene_or_a_folder_without_checkpoint(legs, tmp_path):
+    _, parts, _, _ = legs
+    with pytest.raises(CheckpointError, match="cell_size differ"):
+        read(parts, scene(cell_size=0.05))
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        read(tmp_path, scene())
+    longer = dataclasses.replace(scene(), end_time=5.0)  # the end time may change
+    assert read(parts, longer).scalars["steps"] == 60
