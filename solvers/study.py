@@ -35,6 +35,8 @@ log = logging.getLogger("hybrid_fx")
 _MODES = ("grid", "cases", "ballistic_limit")
 _STUDY_KEYS = ("scene", "out", "jobs", "ranks", "resolution", "end_time")
 _LIMIT_KEYS = ("velocity", "velocities", "size", "lo", "hi", "iterations")
+#: hybrid_fx.checkpoint.FILE, not imported: that module would start MPI in the study process.
+CHECKPOINT = "checkpoint.h5"
 _SUMMARY_KEYS = ("status", "particles", "steps", "wall_s", "energy_rel_error")
 _PART = re.compile(r"([A-Za-z0-9_-]+)((?:\[\d+\])*)")
 
@@ -370,10 +372,16 @@ def subprocess_runner(folder: Path, settings: Settings, overwrite: bool) -> Outc
     """The default runner: ``hybrid-fx run`` then ``hybrid-fx analyze``, as subprocesses.
 
     Runs ``folder/scene.toml`` into ``folder/run``; their output goes to ``folder/log.txt``.
+    A run that was stopped before it finished (a checkpoint and no summary, or status
+    "interrupted") goes on from its checkpoint instead of starting again.
     """
     cli, run_dir = [sys.executable, "-m", "hybrid_fx.solvers.cli"], folder / "run"
     cmd = [*cli, "run", str(folder / "scene.toml"), "--out", str(run_dir), "--no-progress"]
-    cmd += ["--overwrite"] if overwrite else []
+    stopped = _read_json(run_dir / "summary.json").get("status") in (None, "interrupted")
+    if overwrite and stopped and (run_dir / CHECKPOINT).exists():
+        cmd += ["--restart"]
+    else:
+        cmd += ["--overwrite"] if overwrite else []
     if settings.resolution is not None:
         cmd += ["--resolution", str(settings.resolution)]
     if settings.end_time is not None:

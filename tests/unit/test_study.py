@@ -246,6 +246,30 @@ def test_subprocess_runner_command_lines(tmp_path, monkeypatch):
     assert "$ " in (tmp_path / "log.txt").read_text()
 
 
+def test_subprocess_runner_goes_on_from_the_checkpoint_of_a_stopped_run(tmp_path, monkeypatch):
+    from hybrid_fx.checkpoint import FILE
+    from hybrid_fx.solvers.study import CHECKPOINT
+
+    assert CHECKPOINT == FILE
+    commands = []
+
+    def fake_run(cmd, **kwargs):
+        commands.append(cmd)
+        return subprocess.CompletedProcess(cmd, 0, stdout="{}")
+
+    monkeypatch.setattr(subprocess, "run", fake_run)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / FILE).write_bytes(b"")
+    for summary, flag in ((None, "--restart"), ({"status": "interrupted"}, "--restart"),
+                          ({"status": "diverged"}, "--overwrite")):
+        if summary is not None:
+            (run_dir / "summary.json").write_text(json.dumps(summary))
+        subprocess_runner(tmp_path, Settings(), True)
+        run = commands[-2]
+        assert flag in run and ({"--restart", "--overwrite"} - {flag}).isdisjoint(run)
+
+
 def test_toml_writer_round_trips_scene_values():
     data = {"scene": {"name": "a b", "end_time": 3.0, "flag": True},
             "bodies": [{"center": [0, 0, "0.4 cm"], "velocity": {"speed": 0.7, "d": [1e-20]}},
