@@ -230,8 +230,6 @@ def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 
     Returns the column's peak element tensile pressure [Mbar], the analytic value, and the
     number of failed elements (aluminium's spall stress is 0.012 Mbar).
     """
-    from hybrid_fx.elements.pyramid import mean_tensile_pressure
-
     wall0 = time.perf_counter()
     doc = {"scene": {"end_time": end_time}, "resolution": {"cell_size": cell_size},
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": 0.6,
@@ -246,8 +244,7 @@ def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 
     while integ.time < end_time * (1 - 1e-12):
         integ.step(max_dt=end_time - integ.time)
         x = np.ascontiguousarray(integ.state()[:, :3])
-        _, _, _, _, _, J = terms._kinematics(terms._ghosted(x))  # (ghost update: collective)
-        tension = mean_tensile_pressure(J=J, V0p=terms.V0p, kappa=terms.kappa, D=terms.state.D)
+        tension = terms.tensile_pressure(x)
         centre = ps.x[terms.conn[:, 8]]
         column = (np.abs(centre[:, 0]) < 0.15) & (np.abs(centre[:, 1]) < 0.15)
         peak = max(peak, float(tension[column].max(initial=0.0)))
