@@ -218,7 +218,7 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
         next_frame = float(ckpt.scalars["next_frame"])
         log.info("restarted from %s at t = %.6g us, step %d", out / checkpoint.FILE,
                  integ.time, integ.steps)
-        if (out / "analysis.json").exists():
+        if comm.rank == 0 and (out / "analysis.json").exists():  # once, not per rank
             log.warning("%s is of the earlier leg: run 'hybrid-fx analyze' again when this "
                         "one ends", out / "analysis.json")
     bar = _progress(comm, scene.end_time, start=integ.time, enabled=progress)
