@@ -271,14 +271,6 @@ class ElementTerms:
         local[:, :3] = force
         return self._reverse_add(local)[:, :3]
 
-    def tensile_pressure(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-        """Each carried element's tensile pressure (eqs 24-26) at owned positions x [Mbar].
-
-        Collective (the ghost corners' positions come by a forward update).
-        """
-        _, _, _, _, _, J = self._kinematics(self._ghosted(x))
-        return mean_tensile_pressure(J=J, V0p=self.V0p, kappa=self.kappa, D=self.state.D)
-
     # -- once per step ------------------------------------------------------------------
     def strain_rate(self, x: npt.NDArray[np.float64], v: npt.NDArray[np.float64]
                     ) -> npt.NDArray[np.float64]:

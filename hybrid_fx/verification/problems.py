@@ -227,8 +227,9 @@ def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 
     from the two free faces meet 0.2 cm above the lower face near 1 us and put it in tension
     rho0 Us up (up = V/2, 1-D, elastic release); by ``end_time`` [us] the lateral release
     has not reached the central column (|x|, |y| < 1.5 mm) of a plate ``width`` [cm] wide.
-    Returns the column's peak element tensile pressure [Mbar], the analytic value, and the
-    number of failed elements (aluminium's spall stress is 0.012 Mbar).
+    Returns the peak tensile pressure [Mbar] of the column's elements still carried, the
+    analytic value, and the number of failed elements (aluminium's spall stress is 0.012
+    Mbar).
     """
     wall0 = time.perf_counter()
     doc = {"scene": {"end_time": end_time}, "resolution": {"cell_size": cell_size},
@@ -240,14 +241,12 @@ def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 
     flyer = ps.x[:, 2] > 0.1
     y[flyer, 5] = -speed_m_s * 1e-4 * ps.mass[flyer]
     integ.x.getArray()[:] = y.ravel()
-    peak = 0.0
-    while integ.time < end_time * (1 - 1e-12):
-        integ.step(max_dt=end_time - integ.time)
-        x = np.ascontiguousarray(integ.state()[:, :3])
-        tension = terms.tensile_pressure(x)
-        centre = ps.x[terms.conn[:, 8]]
-        column = (np.abs(centre[:, 0]) < 0.15) & (np.abs(centre[:, 1]) < 0.15)
-        peak = max(peak, float(tension[column].max(initial=0.0)))
+    integ.run_until(end_time)
+    # Each element's historical peak tensile pressure (the state eq 24 reads), so the
+    # measurement costs no evaluation of its own; failed elements are no longer carried.
+    centre = ps.x[terms.conn[:, 8]]
+    column = (np.abs(centre[:, 0]) < 0.15) & (np.abs(centre[:, 1]) < 0.15)
+    peak = float(terms.state.p_max[column].max(initial=0.0))
     up = 0.5 * speed_m_s * 1e-4
     al = ALUMINIUM
     analytic = al.density * (al.bulk_sound_speed + al.hugoniot_slope * up) * up
