@@ -46,29 +46,40 @@ class Checkpoint:
     """A checkpoint as read back (global arrays, sorted by key).
 
     Attributes:
+        path: The file read.
         scalars: Time [us], steps, the start totals and the run's other scalars.
         key: Particle keys (n,).
         y: Blocked particle states (n, 7).
+        evaluated: The state a kick-drift-kick run last evaluated at (n, 7), or None.
         element_key: Centre-particle keys of the carried elements (m,).
         elements: Their internal state arrays, by name (m, ...).
     """
 
+    path: Path
     scalars: dict[str, Any]
     key: npt.NDArray[np.int64]
     y: npt.NDArray[np.float64]
+    evaluated: npt.NDArray[np.float64] | None
     element_key: npt.NDArray[np.int64]
     elements: dict[str, npt.NDArray[np.float64]]
 
-    def rows(self, key: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
-        """The states of the particles with these keys (all must be present)."""
+    def _at(self, key: npt.NDArray[np.int64]) -> npt.NDArray[np.intp]:
         at = np.searchsorted(self.key, key)
         if key.size and (at.max() >= self.key.size or np.any(self.key[at] != key)):
-            raise CheckpointError("the checkpoint lacks particles of this mesh")
-        return self.y[at]
+            raise CheckpointError(f"{self.path}: the checkpoint lacks particles of this mesh")
+        return at
+
+    def rows(self, key: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+        """The states of the particles with these keys (all must be present)."""
+        return self.y[self._at(key)]
+
+    def evaluated_rows(self, key: npt.NDArray[np.int64]) -> npt.NDArray[np.float64] | None:
+        """The evaluated states of the particles with these keys, or None if none kept."""
+        return None if self.evaluated is None else self.evaluated[self._at(key)]
 
 
 def write(comm: MPI.Comm, folder: Path, *, scene: Scene, key: npt.NDArray[np.int64],
-          y: npt.NDArray[np.float64],
+          y: npt.NDArray[np.float64], evaluated: npt.NDArray[np.float64] | None = None,
           elements: tuple[npt.NDArray[np.int64], dict[str, npt.NDArray]] | None,
           scalars: dict[str, Any]) -> None:
     """Gather and write the checkpoint on rank 0; collective.
@@ -79,10 +90,12 @@ def write(comm: MPI.Comm, folder: Path, *, scene: Scene, key: npt.NDArray[np.int
         scene: The scene (its fingerprint is stored).
         key: Owned particle keys.
         y: Owned blocked states (n, 7).
+        evaluated: Owned states a kick-drift-kick run last evaluated at (n, 7), or None.
         elements: (centre keys, state arrays) of the owned carried elements, or None.
         scalars: JSON-serialisable run scalars (global values).
     """
-    particles = gather_sorted(comm, key, {"y": y})
+    columns = {"y": y} if evaluated is None else {"y": y, "evaluated": evaluated}
+    particles = gather_sorted(comm, key, columns)
     cells = gather_sorted(comm, elements[0], elements[1]) if elements is not None else None
     if comm.rank != 0:
         comm.Barrier()
@@ -96,6 +109,8 @@ def write(comm: MPI.Comm, folder: Path, *, scene: Scene, key: npt.NDArray[np.int
         f.attrs["scalars"] = json.dumps(scalars)
         f.create_dataset("particles/key", data=particles["key"])
         f.create_dataset("particles/y", data=particles["y"])
+        if "evaluated" in particles:
+            f.create_dataset("particles/evaluated", data=particles["evaluated"])
         if cells is not None:
             for name, arr in cells.items():
                 f.create_dataset(f"elements/{name}", data=arr)
@@ -122,6 +137,8 @@ def read(folder: Path, scene: Scene) -> Checkpoint:
             scalars = json.loads(f.attrs["scalars"])
             key = np.asarray(f["particles/key"][...], dtype=np.int64)
             y = np.asarray(f["particles/y"][...], dtype=np.float64)
+            evaluated = (np.asarray(f["particles/evaluated"][...], dtype=np.float64)
+                         if "particles/evaluated" in f else None)
             cells: dict[str, npt.NDArray] = (
                 {name: np.asarray(ds[...]) for name, ds in f["elements"].items()}
                 if "elements" in f else {"key": np.zeros(0, dtype=np.int64)})
@@ -133,4 +150,8 @@ def read(folder: Path, scene: Scene) -> Checkpoint:
         raise CheckpointError(f"{path}: written for another scene: {', '.join(differ)} "
                               "differ (a restart may change only the end time)")
     element_key = np.asarray(cells.pop("key"), dtype=np.int64)
-    return Checkpoint(scalars, key, y, element_key, cells)
+    for name in ("bounds", "bound_counts"):
+        if name not in scalars:
+            raise CheckpointError(f"{path}: written by an older hybrid-fx (no {name!r}); "
+                                  "run the scene again from its start")
+    return Checkpoint(path, scalars, key, y, evaluated, element_key, cells)

@@ -24,21 +24,21 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
+from hybrid_fx import diagnostics
+from hybrid_fx.diagnostics import NumericalBlowUp
 from hybrid_fx.eos import eos_arrays, stack_tables
-from hybrid_fx.halo import SpatialHalo
 from hybrid_fx.materials import Material
+from hybrid_fx.neighbourhood import Neighbourhood
 from hybrid_fx.particles import deformation, kernels, state
 from hybrid_fx.particles.lattice import ParticleSet
-from hybrid_fx.particles.neighbours import neighbour_pairs
 from hybrid_fx.scene import DENSITY_MODELS
+from hybrid_fx.step_bounds import StepBounds
 
 log = logging.getLogger(__name__)
 
 #: 1/(2 alpha^3) of eq 5: equal pair stiffness of the two kernels at first contact for an
 #: interior BCC particle (nhat = 8, 2 h = rest distance): 3/(8 r0) = beta / (2 h).
 KERNEL_BETA = 3.0 / 8.0
-#: Verlet skin as a fraction of the kernel reach.
-SKIN_FRACTION = 0.25
 BLOCK = 7
 #: Floor of the entropy variable X = exp(s/c_v): conduction may cool a particle, never to 0 K.
 _X_MIN = 1e-300
@@ -48,10 +48,6 @@ class InitialContact(ValueError):
     """Bodies placed so close that they interact at t = 0 (a scene mistake)."""
 
 
-class NumericalBlowUp(RuntimeError):
-    """The state became non-physical; the message says which particle, what and when."""
-
-
 @dataclass(frozen=True)
 class Dissipation:
     """Dimensionless coefficients of the numerical viscosity (eq 27) and conduction (eq 30)."""
@@ -59,6 +55,24 @@ class Dissipation:
     linear: float
     quadratic: float
     conduction: float
+
+
+@dataclass
+class ViscousRecord:
+    """What :meth:`ParticleModel.exact_viscous_heating` needs of an evaluation.
+
+    Attributes:
+        coef: Viscous coefficient of each pair [g/us] (0: not viscous).
+        velocity: Local (owned + halo) velocities the forces were evaluated with [cm/us].
+        dissipation: Owned particles' viscous heating rate at those velocities
+            [Mbar cm3/us].
+        theta_s: Owned particles' theta / X, the temperature per unit X [kK].
+    """
+
+    coef: npt.NDArray[np.float64]
+    velocity: npt.NDArray[np.float64]
+    dissipation: npt.NDArray[np.float64]
+    theta_s: npt.NDArray[np.float64]
 
 
 @dataclass
@@ -94,30 +108,25 @@ class ParticleModel:
         self._last_x: npt.NDArray[np.float64] | None = None  # positions at the last evaluation
         # A^-1 and usable stencils of the deformation-gradient density, set at rest.
         self._a_inv: npt.NDArray[np.float64] | None = None
-        self._usable = np.zeros(particles.size_local, dtype=bool)
-        #: Owned particles whose reference density was rho0 / det F at the last evaluation.
-        self.gradient_density_count = 0
         self.comm = comm
         self.particles = particles
         self.dissipation = dissipation
         self.eos_params, self.eos_tables = stack_tables([m.reference_table() for m in materials])
         self.cv = np.array([m.specific_heat for m in materials])[particles.material]
-        reach = max(2.0 * float(particles.h.max(initial=0.0)),
-                    float(particles.ref_rest.max(initial=0.0)))
-        self.kernel_reach = comm.allreduce(reach, op=MPI.MAX)
-        self.skin = SKIN_FRACTION * self.kernel_reach
-        self.halo = SpatialHalo(comm, reach=self.kernel_reach + self.skin)
-        self._x_built: npt.NDArray[np.float64] | None = None
-        self.rebuilds = 0
+        self.nbr = Neighbourhood(comm, particles, cv=self.cv,
+                                 usable=np.zeros(particles.size_local, dtype=bool))
         self.evaluations = 0
-        self.max_halo = 0
-        self.dt_stable = np.inf
-        # Step bound from the neighbour skin: no particle may move more than half the skin
-        # in one step, or a body in free flight could jump from outside the neighbour lists
-        # deep into contact within one step (the CFL bound knows only cold sound speeds
-        # until contact; at 70 km/s that step put 3.7% of the energy in, docs/stability.md).
-        self.dt_travel = np.inf
+        #: Step bounds found by the evaluations since the last :meth:`take_step_bounds`.
+        #: The skin travel bound keeps a body in free flight from jumping from outside the
+        #: neighbour lists deep into contact within one step (the CFL bound knows only cold
+        #: sound speeds until contact; at 70 km/s that step put 3.7% of the energy in,
+        #: docs/stability.md).
+        self.bounds = StepBounds()
         self.fields: Fields | None = None
+        #: The last evaluation's viscous record (for exact heating in kick-drift-kick).
+        self.viscous: ViscousRecord | None = None
+        #: Element forces on the owned particles in the last evaluation (n, 3).
+        self.element_force: npt.NDArray[np.float64] | None = None
         self._limit_radii_at_rest()
         self.elements = None
         has_strength = any(m.shear_modulus > 0 for m in materials) and strength
@@ -136,6 +145,31 @@ class ParticleModel:
         """Number of owned particles."""
         return self.particles.size_local
 
+    @property
+    def pi(self) -> npt.NDArray[np.int32]:
+        """First local particle of each pair."""
+        return self.nbr.pi
+
+    @property
+    def pj(self) -> npt.NDArray[np.int32]:
+        """Second local particle of each pair."""
+        return self.nbr.pj
+
+    @property
+    def r0(self) -> npt.NDArray[np.float64]:
+        """Reference rest distance of each pair [cm] (0: contact pair; < 0: bonded pair)."""
+        return self.nbr.r0
+
+    @property
+    def rebuilds(self) -> int:
+        """Neighbour-list rebuilds so far."""
+        return self.nbr.rebuilds
+
+    @property
+    def max_halo(self) -> int:
+        """Largest number of halo particles held so far on this rank."""
+        return self.nbr.max_halo
+
     def initial_state(self, velocity: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Blocked state (n, 7) at rest entropy, with velocities (n, 3) [cm/us]."""
         y = np.zeros((self.size_local, BLOCK))
@@ -153,42 +187,12 @@ class ParticleModel:
         return np.exp(S / (self.particles.mass * self.cv))
 
     # -- neighbour bookkeeping -----------------------------------------------------------
-    def _needs_rebuild(self, x: npt.NDArray[np.float64]) -> bool:
-        if self._x_built is None:
-            return True
-        moved = state.max_displacement_squared(x, self._x_built)
-        return bool(self.comm.allreduce(moved, op=MPI.MAX) > (0.5 * self.skin) ** 2)
-
-    def _rebuild(self, x: npt.NDArray[np.float64]) -> None:
-        ps = self.particles
-        self.halo.build(x)
-        h = self.halo
-        static = np.column_stack([ps.mass, ps.rho0, ps.h, ps.nhat, self.cv, ps.x, self._usable])
-        self._lf = np.concatenate([static, h.exchange(static)])
-        # Contiguous columns for the kernels, made once per rebuild, not once per evaluation.
-        self._columns = tuple(np.ascontiguousarray(self._lf[:, k]) for k in range(5))
-        self._x0_l = np.ascontiguousarray(self._lf[:, 5:8])
-        ints = np.column_stack([ps.kind.astype(np.int64), ps.key, ps.material.astype(np.int64),
-                                ps.body.astype(np.int64)])
-        self._li = np.concatenate([ints, h.exchange(ints)])
-        self._lref_keys = np.concatenate([ps.ref_keys, h.exchange(ps.ref_keys)])
-        self._lref_rest = np.concatenate([ps.ref_rest, h.exchange(ps.ref_rest)])
-        self._x_built = x.copy()
-        self.rebuilds += 1
-        self.max_halo = max(self.max_halo, h.num_ghosts)
-        self._need_pairs = True
-
     def _pairs(self, xl: npt.NDArray[np.float64]) -> None:
-        kind = np.ascontiguousarray(self._li[:, 0].astype(np.int32))
-        key = np.ascontiguousarray(self._li[:, 1])
-        self.pi, self.pj, self.r0 = neighbour_pairs(
-            xl, cutoff=self.kernel_reach + self.skin, num_owned=self.size_local, kind=kind,
-            key=key, ref_keys=self._lref_keys, ref_rest=self._lref_rest)
-        self._need_pairs = False
+        nb = self.nbr
+        nb.build_pairs(xl)
         if self.density == "deformation_gradient" and self._a_inv is not None:
-            self.r0 = deformation.bonded_pairs(self.pi, self.pj, self.r0, self._x0_l,
-                                               self._lf[:, 2], self._li[:, 3],
-                                               self._lf[:, 8] > 0.5)
+            nb.r0 = deformation.bonded_pairs(nb.pi, nb.pj, nb.r0, nb.x0, nb.columns[2],
+                                             nb.body, nb.usable_local)
 
     def _limit_radii_at_rest(self) -> None:
         """Shrink h_p where a non-reference pair of one body sits inside the eq 5 support.
@@ -198,16 +202,16 @@ class ParticleModel:
         Capping h_p at half the nearest non-reference rest distance keeps rho = rho0 exactly
         in the reference configuration. Collective.
         """
+        nb = self.nbr
         x = self.particles.x
-        self._rebuild(x)
-        xl = np.concatenate([x, self.halo.exchange(x)])
+        nb.update(x)
+        xl = nb.local(x)
         self._pairs(xl)
-        other = self.r0 == 0.0
-        pi, pj = self.pi[other], self.pj[other]
+        other = nb.r0 == 0.0
+        pi, pj = nb.pi[other], nb.pj[other]
         r = np.linalg.norm(xl[pi] - xl[pj], axis=1)
-        body = self._li[:, 3]
-        same = body[pi] == body[pj]
-        h = self._lf[:, 2].copy()
+        same = nb.body[pi] == nb.body[pj]
+        h = nb.columns[2].copy()
         cap = 0.5 * r * (1.0 - 1e-6)
         np.minimum.at(h, pi[same], cap[same])
         np.minimum.at(h, pj[same], cap[same])
@@ -218,49 +222,51 @@ class ParticleModel:
             # A_i = sum D D^T of each owned particle's reference bonds, all present at rest.
             a_sum = np.zeros((xl.shape[0], 3, 3))
             count = np.zeros(xl.shape[0], dtype=np.int64)
-            deformation.bond_sums(self.pi, self.pj, self.r0, xl, xl, a_sum, count,
+            deformation.bond_sums(nb.pi, nb.pj, nb.r0, xl, xl, a_sum, count,
                                   np.ones(xl.shape[0]))
-            imbalance = deformation.stencil_imbalance(self.pi, self.pj, self.r0, xl)
-            self._a_inv, self._usable = deformation.stencil_inverse(
+            imbalance = deformation.stencil_imbalance(nb.pi, nb.pj, nb.r0, xl)
+            self._a_inv, nb.usable = deformation.stencil_inverse(
                 a_sum[:n], count[:n], self.particles.nhat, imbalance[:n])
-        self._x_built = None  # halo copies of h are stale: rebuild at the first evaluation
-        hl = self._lf[:, 2]
+        nb.invalidate()  # halo copies of h are stale: rebuild at the first evaluation
+        hl = nb.columns[2]
         touching = (~same) & ((r < 2 * hl[pi]) | (r < 2 * hl[pj]))
         gap = float(r[touching].min()) if touching.any() else np.inf
         gap = self.comm.allreduce(gap, op=MPI.MIN)
         if np.isfinite(gap):
             raise InitialContact(
                 f"two bodies start within the contact kernel's reach (closest particles "
-                f"{gap:.4g} cm apart, reach up to {self.kernel_reach:.4g} cm): move them apart")
+                f"{gap:.4g} cm apart, reach up to {nb.kernel_reach:.4g} cm): move them apart")
 
     # -- right-hand side -----------------------------------------------------------------
     def rates(self, t: float, y: npt.NDArray[np.float64],
               out: npt.NDArray[np.float64] | None = None) -> npt.NDArray[np.float64]:
         """d/dt of the blocked state (n, 7), written into ``out`` if given; collective on comm.
 
+        Also tightens :attr:`bounds` with this state's step bounds.
+
         Raises:
             NumericalBlowUp: If a position, momentum, entropy or derived field is not finite
                 (raised on every rank, from a collective check).
         """
         n = self.size_local
+        nb = self.nbr
         x = np.ascontiguousarray(y[:, :3])
         m = self.particles.mass
         v = np.empty((n, 3))
         vmax2 = state.velocities(y, m, v)
-        self._check_finite(t, y)
-        if self._needs_rebuild(x):
-            self._rebuild(x)
+        diagnostics.check_finite(self.comm, t, y, self.particles, last_x=self._last_x,
+                                 first_bad_field=self.first_bad_field)
+        nb.update(x)
         if self.comm.size > 1:
-            xv = np.column_stack([x, v])
-            xv = np.concatenate([xv, self.halo.exchange(xv)])
+            xv = nb.local(np.column_stack([x, v]))
             xl, vl = np.ascontiguousarray(xv[:, :3]), np.ascontiguousarray(xv[:, 3:])
         else:  # no halo: skip the copies
             xl, vl = x, v
-        if self._need_pairs:
+        if nb.need_pairs:
             self._pairs(xl)
-        mass_l, rho0_l, h_l, nhat_l, cv_l = self._columns
+        mass_l, rho0_l, h_l, nhat_l, cv_l = nb.columns
         rho_ref, rho_contact = rho0_l.copy(), np.zeros(xl.shape[0])
-        kernels.kernel_density(self.pi, self.pj, self.r0, xl, rho0_l, h_l, nhat_l, KERNEL_BETA,
+        kernels.kernel_density(nb.pi, nb.pj, nb.r0, xl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                                rho_ref, rho_contact)
         if self.density == "deformation_gradient":
             rho_f, weighted, excess, f_inv_t = self._gradient_density(xl, rho_ref[:n])
@@ -278,11 +284,9 @@ class ParticleModel:
             assert self._a_inv is not None
             g = (a * weighted)[:, None, None] * np.matmul(f_inv_t, self._a_inv)
             a_ref = np.where(rho_f > 0.0, 0.0, a)
-            act = np.column_stack([a, c, theta, a_ref, a * excess, g.reshape(n, 9)])
+            act = nb.local(np.column_stack([a, c, theta, a_ref, a * excess, g.reshape(n, 9)]))
         elif self.comm.size > 1:
-            act = np.column_stack([a, c, theta])
-        if self.comm.size > 1:
-            act = np.concatenate([act, self.halo.exchange(act)])
+            act = nb.local(np.column_stack([a, c, theta]))
         if self.density == "kernel" and self.comm.size == 1:
             a_l, c_l, th_l = a, c, theta  # no halo: skip the copies
         else:
@@ -296,24 +300,28 @@ class ParticleModel:
         nl = xl.shape[0]
         force = np.zeros((nl, 3))
         diss, heat, closing, damping = (np.zeros(nl) for _ in range(4))
+        visc_coef = np.zeros(nb.pi.shape[0])
         d = self.dissipation
-        kernels.pair_forces(self.pi, self.pj, self.r0, xl, vl, rho0_l, h_l, nhat_l, KERNEL_BETA,
+        kernels.pair_forces(nb.pi, nb.pj, nb.r0, xl, vl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                             a_l, a_ref_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic,
-                            d.conduction, force, diss, heat, closing, damping)
+                            d.conduction, nb.kernel_reach, force, diss, heat, closing,
+                            damping, visc_coef)
         if self.density == "deformation_gradient":
-            deformation.bond_forces(self.pi, self.pj, self.r0, xl, self._x0_l, g_l, q_l, force)
+            deformation.bond_forces(nb.pi, nb.pj, nb.r0, xl, nb.x0, g_l, q_l, force)
         if self.elements is not None:
-            force[:n] += self.elements.forces(x)
+            self.element_force = self.elements.forces(x)
+            force[:n] += self.element_force
         self.fields = Fields(rho_o, p, theta, c, u)
         # Elements add the shear wave speed: c^2 + 4/3 mu / rho0.
         c_wave = np.sqrt(c * c + self._shear_c2) if self.elements is not None else c
-        self.dt_stable = min(self.dt_stable, kernels.stable_step(
-            self.particles.h, self.particles.rho0, rho_o, c_wave, closing, damping, d.linear,
-            d.quadratic, n))
-        if vmax2 > 0.0:
-            self.dt_travel = min(self.dt_travel, 0.5 * self.skin / np.sqrt(vmax2))
-        self._note_bad_fields(t, y, {"density": rho_o, "pressure": p, "temperature": theta,
-                                     "sound speed": c, "force": force[:n]})
+        wave, rate = kernels.stable_step(self.particles.h, self.particles.rho0, rho_o, c_wave,
+                                         closing, damping, n)
+        travel = 0.5 * nb.skin / np.sqrt(vmax2) if vmax2 > 0.0 else np.inf
+        self.bounds.tighten(wave=wave, rate=rate, travel=travel)
+        if not self.first_bad_field:
+            self.first_bad_field = diagnostics.first_bad_field(
+                t, y, self.particles, {"density": rho_o, "pressure": p, "temperature": theta,
+                                       "sound speed": c, "force": force[:n]})
         self._last_x = x
         self.evaluations += 1
         if out is None:
@@ -322,90 +330,52 @@ class ParticleModel:
         out[:, 3:6] = force[:n]
         theta_s = theta / np.maximum(y[:, 6], _X_MIN)
         out[:, 6] = (diss[:n] - heat[:n]) / (m * self.cv * theta_s)
+        self.viscous = ViscousRecord(visc_coef, vl, diss[:n], theta_s)
         return out
+
+    def exact_viscous_heating(self, v_mid: npt.NDArray[np.float64], duration: float
+                              ) -> npt.NDArray[np.float64]:
+        """The entropy-variable change that makes a kick's viscous heating exact; collective.
+
+        A kick credits each particle D_i * ``duration`` of viscous heat through dX/dt (D_i
+        from the forces' velocities). The kinetic energy the viscous impulses actually
+        remove is their work at the kick's midpoint velocities ``v_mid`` (owned, (n, 3)
+        [cm/us]), half of each pair's to each particle. Returns the owned particles' dX that
+        replaces the one by the other (dX = dE / (m c_v theta_s) exactly, at fixed density:
+        :mod:`hybrid_fx.eos`), from the viscous record of the evaluation that gave the kick's
+        rates (:attr:`viscous`).
+        """
+        rec = self.viscous
+        assert rec is not None, "no evaluation yet"
+        n = self.size_local
+        vm = self.nbr.local(np.ascontiguousarray(v_mid))
+        power = np.zeros(vm.shape[0])
+        kernels.viscous_work(self.nbr.pi, self.nbr.pj, rec.coef, rec.velocity, vm, power)
+        return ((power[:n] - rec.dissipation) * duration
+                / (self.particles.mass * self.cv * rec.theta_s))
 
     def _gradient_density(self, xl: npt.NDArray[np.float64], rho_kernel: npt.NDArray[np.float64]
                           ) -> tuple[npt.NDArray[np.float64], ...]:
         """Owned rho_eff where it exceeds eq 4 (else 0), w rho_F, w (rho_F - rho0), F^-T."""
         n = self.size_local
+        nb = self.nbr
         b = np.zeros((xl.shape[0], 3, 3))
         count = np.zeros(xl.shape[0], dtype=np.int64)
         w = np.ones(xl.shape[0])
-        deformation.bond_sums(self.pi, self.pj, self.r0, xl, self._x0_l, b, count, w)
+        deformation.bond_sums(nb.pi, nb.pj, nb.r0, xl, nb.x0, b, count, w)
         rho_f, weighted, excess = np.zeros(n), np.zeros(n), np.zeros(n)
         f_inv_t = np.zeros((n, 3, 3))
-        deformation.gradient_density(b[:n], self._a_inv, self._usable, count[:n],
+        deformation.gradient_density(b[:n], self._a_inv, nb.usable, count[:n],
                                      self.particles.nhat, w[:n], self.particles.rho0,
                                      np.ascontiguousarray(rho_kernel), rho_f, weighted, excess,
                                      f_inv_t)
         return rho_f, weighted, excess, f_inv_t
 
-    def _check_finite(self, t: float, y: npt.NDArray[np.float64]) -> None:
-        """Raise NumericalBlowUp on every rank if any owned state is not finite; collective.
-
-        The diagnosis names the particle (lowest key), the quantity, its body and material,
-        and the first non-finite derived field seen in an earlier evaluation, if any.
-        """
-        first = -1
-        if not np.isfinite(float(y.sum())):  # one sum; search only when it is not finite
-            bad = ~np.all(np.isfinite(y), axis=1)
-            if bad.any():  # (a finite sum can overflow: then nothing is wrong)
-                first = int(self.particles.key[np.argmax(bad)])
-        none = np.iinfo(np.int64).max
-        worst = self.comm.allreduce(first if first >= 0 else none, op=MPI.MIN)
-        if worst == none:
-            return
-        here = np.flatnonzero(self.particles.key == worst)
-        detail = ""
-        if here.size:
-            i = int(here[0])
-            cols = ~np.isfinite(y[i])
-            what = " and ".join(name for name, c in (("position", cols[:3].any()),
-                                                     ("momentum", cols[3:6].any()),
-                                                     ("entropy", cols[6])) if c)
-            detail = (f"non-finite {what} of particle {worst} at t = {t:.6g} us (body "
-                      f"{int(self.particles.body[i])}, material "
-                      f"{int(self.particles.material[i])}")
-            if self._last_x is not None:
-                detail += f", last position {np.array2string(self._last_x[i], precision=4)} cm"
-            detail += ")"
-        text = self.comm.allreduce(detail, op=MPI.MAX)  # the owner's text (others send "")
-        first_field = self.comm.allreduce(self.first_bad_field, op=MPI.MAX)
-        if first_field:
-            text += f"; first non-finite derived field: {first_field}"
-        raise NumericalBlowUp(text)
-
-    def _note_bad_fields(self, t: float, y: npt.NDArray[np.float64],
-                         fields: dict[str, npt.NDArray[np.float64]]) -> None:
-        """Remember the first non-finite derived field (local; reported by _check_finite).
-
-        Every evaluation calls this, so the common case is one sum per field: only a
-        non-finite sum (a NaN or inf somewhere) pays for the search.
-        """
-        if self.first_bad_field or np.isfinite(sum(float(f.sum()) for f in fields.values())):
-            return
-        for name, f in fields.items():
-            bad = ~np.isfinite(f) if f.ndim == 1 else ~np.all(np.isfinite(f), axis=1)
-            if bad.any():
-                i = int(np.argmax(bad))
-                self.first_bad_field = (
-                    f"{name} of particle {int(self.particles.key[i])} at t = {t:.6g} us "
-                    f"(density {float(fields['density'][i]):.6g} g/cm3, entropy variable "
-                    f"{float(y[i, 6]):.6g})")
-                return
-
-    def take_step_bounds(self) -> tuple[float, float]:
-        """Global (stable step, skin travel step) since the last call [us]; collective.
-
-        The first is the CFL bound before the Courant factor; the second, half the neighbour
-        skin over the fastest particle's speed, applies as it is.
-        """
-        # One buffer reduction for both (the pickle-based allreduce cannot take MIN of an
-        # array: it fails on the root and leaves the other ranks waiting).
-        dt = np.empty(2)
-        self.comm.Allreduce(np.array([self.dt_stable, self.dt_travel]), dt, op=MPI.MIN)
-        self.dt_stable = self.dt_travel = np.inf
-        return float(dt[0]), float(dt[1])
+    def take_step_bounds(self) -> StepBounds:
+        """Global step bounds found since the last call, and reset them; collective."""
+        out = self.bounds.reduce(self.comm)
+        self.bounds = StepBounds()
+        return out
 
     # -- diagnostics ---------------------------------------------------------------------
     def energies(self, y: npt.NDArray[np.float64]) -> tuple[float, float]:
@@ -422,13 +392,22 @@ class ParticleModel:
         return (self.comm.allreduce(kinetic, op=MPI.SUM),
                 self.comm.allreduce(internal, op=MPI.SUM))
 
-    def after_step(self, y: npt.NDArray[np.float64], dt: float, t: float = np.nan
+    def after_step(self, y: npt.NDArray[np.float64], dt: float, t: float = np.nan, *,
+                   rates: npt.NDArray[np.float64] | None = None
                    ) -> npt.NDArray[np.float64] | None:
         """Once-per-step element updates (plastic flow, damage); the new state or None.
 
         The stored energy they release goes to the particles' entropy exactly:
         u(rho, s + ds) - u(rho, s) = de gives ds = c_v ln(1 + de / (c_v theta)) for the EOS
         form of :mod:`hybrid_fx.eos` (theta from the step's last evaluation). Collective.
+
+        Args:
+            y: The state at the end of the step (n, 7).
+            dt: The step just taken [us].
+            t: Its end time [us] (for diagnoses).
+            rates: The rates of the step's last evaluation, at y's positions, kept for the
+                next step (kick-drift-kick): their forces are changed in place by what the
+                update changed in the element forces.
 
         Raises:
             NumericalBlowUp: If an element's internal state became non-finite (on every
@@ -443,6 +422,10 @@ class ParticleModel:
         bad = self.comm.allreduce(self.elements.first_non_finite(), op=MPI.MAX)
         if bad:
             raise NumericalBlowUp(f"non-finite {bad} at t = {t:.6g} us")
+        if rates is not None and self.element_force is not None:
+            new = self.elements.updated_forces
+            rates[:, 3:6] += new - self.element_force
+            self.element_force = new
         m = self.particles.mass
         theta = self.fields.temperature
         out = y.copy()
@@ -456,15 +439,7 @@ class ParticleModel:
         Uses the temperatures of the last evaluation, which must have been at this state.
         """
         assert self.fields is not None
-        speed = np.linalg.norm(y[:, 3:6], axis=1) / self.particles.mass
-        local = []
-        for values in (speed, self.fields.temperature):
-            k = int(np.argmax(values)) if values.size else -1
-            local.append((float(values[k]), int(self.particles.key[k])) if k >= 0
-                         else (-np.inf, -1))
-        fast, hot = (max(r[j] for r in self.comm.allgather(local)) for j in range(2))
-        return (f"fastest particle {fast[1]} at {fast[0] * 10:.4g} km/s, hottest particle "
-                f"{hot[1]} at {hot[0] * 1000:.4g} K")
+        return diagnostics.extremes(self.comm, y, self.particles, self.fields.temperature)
 
     def momentum(self, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Global linear momentum [g cm/us]; collective."""

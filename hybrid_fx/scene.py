@@ -55,6 +55,10 @@ class SceneError(ValueError):
         super().__init__(f"{file}: {field}: expected {expected}, given {given!r}")
 
 
+#: Time-integration schemes (numerics.scheme): kick-drift-kick, or a PETSc RK type whose
+#: stability interval the step control knows (hybrid_fx.solvers.integrator).
+SCHEMES = ("kdk", "1fe", "2a", "3", "3bs", "4")
+
 #: Reference-density choices (numerics.density): the eq 4 kernel, or max(eq 4, rho0 / det F)
 #: with F the least-squares deformation gradient of the reference bonds (docs/method.md).
 DENSITY_MODELS = ("kernel", "deformation_gradient")
@@ -65,8 +69,11 @@ class Numerics:
     """Integrator and dissipation settings.
 
     Attributes:
-        cfl: Courant number of the adaptive step (dimensionless, 0 < cfl <= 1).
-        scheme: PETSc TS Runge-Kutta type (``-ts_rk_type``), e.g. "2a", "3bs", "4".
+        cfl: Courant number on the wave bound of the adaptive step [-] (0 < cfl <= 1).
+        scheme: "kdk" (kick-drift-kick, one evaluation per step) or a PETSc TS
+            Runge-Kutta type (``-ts_rk_type``): one of :data:`SCHEMES`.
+        viscous_safety: Fraction of the scheme's stability limit for the explicit viscosity
+            that the step uses [-] (0 < viscous_safety <= 1; docs/stability.md).
         viscosity_linear: Linear numerical viscosity coefficient (eq 27, C0 term) [-].
         viscosity_quadratic: Quadratic numerical viscosity coefficient (C1 term) [-].
         conduction: Numerical conduction coefficient (eq 30) [-].
@@ -80,6 +87,7 @@ class Numerics:
 
     cfl: float = 0.3
     scheme: str = "2a"
+    viscous_safety: float = 0.9
     viscosity_linear: float = 0.5
     viscosity_quadratic: float = 1.0
     conduction: float = 0.1
@@ -332,11 +340,13 @@ def _numerics(r: _Reader, data: Any) -> Numerics:
         path = f"numerics.{key}"
         if key == "scheme":
             vals[key] = r.string(value, path)
+            if vals[key] not in SCHEMES:
+                raise r.fail(path, f"one of {list(SCHEMES)}", value)
         elif key == "density":
             vals[key] = r.string(value, path)
             if vals[key] not in DENSITY_MODELS:
                 raise r.fail(path, f"one of {list(DENSITY_MODELS)}", value)
-        elif key == "cfl":
+        elif key in ("cfl", "viscous_safety"):
             vals[key] = float(r.number(value, path, 1e-6, 1.0))
         elif key == "max_steps":
             vals[key] = int(r.number(value, path, 1, 10**12, integer=True))

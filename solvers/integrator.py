@@ -1,13 +1,21 @@
-"""Explicit time integration with PETSc TS, the step recomputed every step from the CFL bound.
+"""Explicit time integration with PETSc TS, the step recomputed every step from its bounds.
 
-The Runge-Kutta scheme is PETSc's (``TSRK``; ``-hfx_ts_rk_type`` or the scene's
-``numerics.scheme`` choose it). PETSc's error-based step adaptivity is switched off
-(``-hfx_ts_adapt_type none``): the step is the stability bound of the last step's stages times
-the Courant number, set before each step.
+Two families (the scene's ``numerics.scheme``, or ``--petsc "-ts_type ..."``):
+
+* ``"kdk"``: kick-drift-kick (velocity Verlet), one right-hand side per step, a PETSc TS of
+  our own (``TSPYTHON``, :mod:`hybrid_fx.solvers.verlet`);
+* a PETSc Runge-Kutta type (``TSRK``: "2a", "3bs", "4", ...; ``-hfx_ts_rk_type``).
+
+PETSc's error-based step adaptivity is switched off (``-hfx_ts_adapt_type none``): the step
+is the smallest of the Courant number times the wave bound, the viscous safety factor times
+the scheme's real-axis stability interval times the viscous rate bound, and the skin travel
+bound, all from the last step's evaluations (:mod:`hybrid_fx.step_bounds`). PETSc monitors
+(``-hfx_ts_monitor``) are called after every step.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable
 
 import numpy as np
@@ -15,8 +23,16 @@ import numpy.typing as npt
 from mpi4py import MPI
 
 from hybrid_fx.model import BLOCK, NumericalBlowUp, ParticleModel
+from hybrid_fx.solvers import verlet
+from hybrid_fx.step_bounds import StepBounds, StepPolicy
 
 PREFIX = "hfx_"
+
+#: Stability intervals on the negative real axis of the Runge-Kutta types whose stability
+#: polynomial is fixed by their order (s stages, order s: sum_k z^k / k!, k <= s).
+RK_RATE_INTERVALS = {"1fe": 2.0, "2a": 2.0, "3": 2.5127, "3bs": 2.5127, "4": 2.7853}
+#: Any other explicit RK type of order >= 2 is stable at least to 2 on the real axis.
+RK_RATE_INTERVAL_DEFAULT = 2.0
 
 
 class Integrator:
@@ -26,19 +42,22 @@ class Integrator:
         comm: The model's communicator.
         model: The right-hand side.
         y0: Initial blocked state (n, 7).
-        scheme: PETSc TS RK type ("2a", "3bs", "4", ...).
-        cfl: Courant number applied to the model's stable step.
+        scheme: "kdk" or a PETSc TS RK type ("2a", "3bs", "4", ...).
+        cfl: Courant number applied to the wave bound [-].
+        viscous_safety: Fraction of the scheme's viscous stability limit used [-].
         petsc_options: Extra PETSc options (without the prefix), applied before setFromOptions.
     """
 
     def __init__(self, comm: MPI.Comm, model: ParticleModel, y0: npt.NDArray[np.float64], *,
-                 scheme: str, cfl: float, petsc_options: dict[str, str] | None = None):
+                 scheme: str, cfl: float, viscous_safety: float = 0.9,
+                 petsc_options: dict[str, str] | None = None):
         from dolfinx.la.petsc import create_vector
         from petsc4py import PETSc
 
         self.comm = comm
         self.model = model
         self.cfl = cfl
+        self.viscous_safety = viscous_safety
         self._error: BaseException | None = None
         self.x = create_vector([(model.particles.index_map, BLOCK)])
         self.x.getArray()[:] = y0.ravel()
@@ -49,8 +68,14 @@ class Integrator:
         ts = PETSc.TS().create(comm)  # type: ignore[arg-type]
         ts.setOptionsPrefix(PREFIX)
         ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)  # type: ignore[arg-type]
-        ts.setType(PETSc.TS.Type.RK)
-        ts.setRKType(scheme)
+        self._kdk = verlet.KickDriftKick(model.particles.mass, block=BLOCK,
+                                         after_kick=self._exact_heating)
+        if scheme == "kdk":
+            ts.setType(PETSc.TS.Type.PYTHON)
+            ts.setPythonContext(self._kdk)
+        else:
+            ts.setType(PETSc.TS.Type.RK)
+            ts.setRKType(scheme)
         ts.setRHSFunction(self._rhs, self.x.duplicate())
         ts.setMaxTime(1e300)
         ts.setMaxSteps(2**31 - 1)
@@ -61,10 +86,32 @@ class Integrator:
         # The options database is process-global: leave nothing behind for the next TS.
         for k in ["ts_adapt_type", *(petsc_options or {})]:
             opts.delValue(f"{PREFIX}{k}")
+        if ts.getType() == PETSc.TS.Type.PYTHON and ts.getPythonContext() is None:
+            ts.setPythonContext(self._kdk)  # -ts_type python named on the command line
         ts.setSolution(self.x)
         ts.setUp()
         self.ts = ts
-        self.scheme = ts.getRKType()
+        if ts.getType() == PETSc.TS.Type.PYTHON:
+            self.scheme = "kdk"
+            interval = verlet.RATE_INTERVAL
+        elif ts.getType() == PETSc.TS.Type.RK:
+            self.scheme = ts.getRKType()
+            interval = RK_RATE_INTERVALS.get(self.scheme, RK_RATE_INTERVAL_DEFAULT)
+        else:
+            raise ValueError(f"--petsc: the TS type must be rk or python (kick-drift-kick), "
+                             f"given {ts.getType()!r}")
+        self.policy = StepPolicy(cfl=cfl, rate_interval=interval,
+                                 viscous_safety=viscous_safety)
+        #: How many steps each bound set ("wave", "rate", "travel", or "landing" for a step
+        #: shortened to land on an output time).
+        self.bound_counts: Counter[str] = Counter()
+
+    def _exact_heating(self, p_before: npt.NDArray[np.float64],
+                       y: npt.NDArray[np.float64], duration: float) -> None:
+        """Make a kick's viscous heating exact (the kick took p_before to y's p); collective."""
+        m = self.model.particles.mass[:, None]
+        v_mid = 0.5 * (p_before + y[:, 3:6]) / m
+        y[:, 6] += self.model.exact_viscous_heating(v_mid, duration)
 
     def _rhs(self, ts, t: float, x, f) -> None:
         try:
@@ -84,6 +131,16 @@ class Integrator:
         """Steps taken."""
         return int(self.ts.getStepNumber())
 
+    @property
+    def kept_rates(self) -> npt.NDArray[np.float64] | None:
+        """The rates a kick-drift-kick step opens with (n, 7), or None (RK, or not yet)."""
+        return self._kdk.rates if self.scheme == "kdk" else None
+
+    @property
+    def evaluated_state(self) -> npt.NDArray[np.float64] | None:
+        """The state (n, 7) the kept kick-drift-kick rates were evaluated at, or None."""
+        return self._kdk.evaluated if self.scheme == "kdk" else None
+
     def state(self) -> npt.NDArray[np.float64]:
         """Current blocked state (n, 7), a copy."""
         return np.array(self.x.getArray(readonly=True), dtype=np.float64).reshape(-1, BLOCK)
@@ -96,37 +153,56 @@ class Integrator:
         state (so a run restarted from a frame takes the steps the unbroken run took).
         """
         m = self.model
-        pending = (m.dt_stable, m.dt_travel)
+        pending, viscous = m.bounds, m.viscous
+        m.bounds = StepBounds()
         rates = m.rates(self.time, self.state())
-        m.dt_stable, m.dt_travel = pending
+        m.bounds, m.viscous = pending, viscous
         return rates
 
-    def restore(self, y: npt.NDArray[np.float64], *, time: float, steps: int) -> None:
-        """Set the state (n, 7), the time [us] and the step count, as a checkpoint holds."""
+    def restore(self, y: npt.NDArray[np.float64], *, time: float, steps: int,
+                evaluated: npt.NDArray[np.float64] | None = None) -> None:
+        """Set the state (n, 7), the time [us] and the step count, as a checkpoint holds.
+
+        ``evaluated`` is the state a kick-drift-kick run's last evaluation was at
+        (:attr:`evaluated_state`; ignored by RK schemes): it is evaluated again, collectively,
+        for the rates and the viscous record the next step opens with. The step bounds that
+        evaluation finds are discarded (the checkpoint has the pending ones).
+        """
         self.x.getArray()[:] = np.asarray(y, dtype=np.float64).ravel()
         self.ts.setTime(time)
         self.ts.setStepNumber(steps)
+        self._kdk.rates = self._kdk.evaluated = None
+        if self.scheme == "kdk" and evaluated is not None:
+            pending = self.model.bounds
+            state = np.array(evaluated, dtype=np.float64)
+            self._kdk.rates = self.model.rates(time, state)
+            self._kdk.evaluated = state
+            self.model.bounds = pending
+
+    def _bounds(self) -> StepBounds:
+        b = self.model.take_step_bounds()
+        if not b.finite:  # no evaluation yet: one that counts (and opens a kdk step)
+            y = self.state()
+            rates = self.model.rates(self.time, y)
+            if self.scheme == "kdk":
+                self._kdk.rates, self._kdk.evaluated = rates, y
+            b = self.model.take_step_bounds()
+        return b
 
     def step(self, *, max_dt: float = np.inf) -> float:
         """Take one step (at most ``max_dt``); returns the step; collective.
-
-        The step is the CFL factor times the model's stable step, or the skin travel step
-        (no particle moves more than half the neighbour skin) if that is smaller.
 
         Raises:
             NumericalBlowUp: With the model's diagnosis if the state went non-finite.
         """
         from petsc4py import PETSc
 
-        stable, travel = self.model.take_step_bounds()
-        dt = min(self.cfl * stable, travel)
-        if not np.isfinite(dt) or dt <= 0.0:  # no evaluation yet: one that counts
-            self.model.rates(self.time, self.state())
-            stable, travel = self.model.take_step_bounds()
-            dt = min(self.cfl * stable, travel)
+        dt, bound = self.policy.step(self._bounds())
         if not np.isfinite(dt) or dt <= 0.0:
             raise NumericalBlowUp(f"no finite stable time step at t = {self.time:.6g} us")
-        dt = min(dt, max_dt)
+        if max_dt < dt:
+            dt, bound = max_dt, "landing"
+        self.bound_counts[bound] += 1
         self.ts.setTimeStep(dt)
         try:
             self.ts.step()
@@ -135,9 +211,10 @@ class Integrator:
             if err is not None:
                 raise err from None
             raise
-        updated = self.model.after_step(self.state(), dt, self.time)
+        updated = self.model.after_step(self.state(), dt, self.time, rates=self.kept_rates)
         if updated is not None:
             self.x.getArray()[:] = updated.ravel()
+        self.ts.monitor(self.steps, self.time, self.x)
         return dt
 
     def run_until(self, t_end: float, *, on_step: Callable[[float], None] | None = None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -16,6 +17,7 @@ from hybrid_fx.model import Dissipation, NumericalBlowUp, ParticleModel
 from hybrid_fx.particles.lattice import build_particles
 from hybrid_fx.scene import Scene
 from hybrid_fx.solvers.integrator import Integrator
+from hybrid_fx.step_bounds import StepBounds
 
 log = logging.getLogger("hybrid_fx")
 #: Steps between checks of the total energy against numerics.energy_alarm (one extra
@@ -79,7 +81,7 @@ def set_up(comm: MPI.Comm, scene: Scene, *, petsc_options: dict[str, str] | None
     velocities = np.array([b.velocity.vector for b in scene.bodies])[particles.body]
     y0 = model.initial_state(velocities)
     integ = Integrator(comm, model, y0, scheme=num.scheme, cfl=num.cfl,
-                       petsc_options=petsc_options)
+                       viscous_safety=num.viscous_safety, petsc_options=petsc_options)
     return Simulation(scene, model, integ, names, time.perf_counter() - t0)
 
 
@@ -189,8 +191,10 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     log.info("scene %s: %d particles on %d rank(s), %d material(s)", scene.name, n_global,
              comm.size, len(sim.material_names))
     log.info("active terms: %s", "; ".join(sim.active_terms()))
-    log.info("time integration: PETSc TS RK '%s', CFL %.3g, to %.4g us", integ.scheme,
-             integ.cfl, scene.end_time)
+    log.info("time integration: %s, CFL %.3g, viscous safety %.3g, to %.4g us",
+             "PETSc TS kick-drift-kick (TSPYTHON)" if integ.scheme == "kdk"
+             else f"PETSc TS RK '{integ.scheme}'", integ.cfl, integ.viscous_safety,
+             scene.end_time)
     until = None if ckpt is None else float(ckpt.scalars["time_us"])
     series = output.ParticleSeries(comm, out, resume_until=until)
     cells = (output.ParticleSeries(comm, out, "elements", cells=True, resume_until=until)
@@ -285,39 +289,44 @@ def _write_checkpoint(sim: Simulation, out: Path, y: np.ndarray, *, start: dict[
     model, integ = sim.model, sim.integrator
     comm = model.comm
     # The bounds the next step will use: global minima over this step's evaluations.
-    dt = np.empty(2)
-    comm.Allreduce(np.array([model.dt_stable, model.dt_travel]), dt, op=MPI.MIN)
+    bounds = model.bounds.reduce(comm)
     el = model.elements
     totals = el.totals() if el is not None else {}
     scalars = {
         "time_us": integ.time, "steps": integ.steps, "next_frame": next_frame,
         "start": {**start, "momentum": np.asarray(start["momentum"]).tolist()},
-        "dt_stable": float(dt[0]), "dt_travel": float(dt[1]),
+        "bounds": dataclasses.asdict(bounds),
+        "bound_counts": dict(integ.bound_counts),
         "plastic_work": totals.get("plastic_work", 0.0),
         "damage_energy": totals.get("damage_energy", 0.0),
         "max_tension": comm.allreduce(el.max_tension if el is not None else 0.0, op=MPI.MAX),
         "wall_s": before["wall_s"], "solve_s": before["solve_s"], "legs": before["legs"] + 1,
     }
     checkpoint.write(comm, out, scene=sim.scene, key=model.particles.key, y=y,
+                     evaluated=integ.evaluated_state,
                      elements=el.checkpoint() if el is not None else None, scalars=scalars)
 
 
 def _restore(sim: Simulation, ckpt: checkpoint.Checkpoint) -> dict[str, Any]:
     """Put the checkpoint's state into the model and the integrator; the earlier legs' times.
 
-    Local apart from what the model does on its next evaluation.
+    Collective (a kick-drift-kick run evaluates the model once).
     """
     model, integ = sim.model, sim.integrator
     sc = ckpt.scalars
-    integ.restore(ckpt.rows(model.particles.key), time=float(sc["time_us"]),
-                  steps=int(sc["steps"]))
-    model.dt_stable, model.dt_travel = float(sc["dt_stable"]), float(sc["dt_travel"])
     if model.elements is not None:
         first = model.comm.rank == 0  # the energy totals are global: one rank carries them
         model.elements.restore(ckpt.element_key, ckpt.elements,
                                plastic_work=sc["plastic_work"] if first else 0.0,
                                damage_energy=sc["damage_energy"] if first else 0.0,
                                max_tension=sc["max_tension"])
+    # A kick-drift-kick run evaluates again where its last step did (none before its first
+    # step), with the element state already restored; the scene's fingerprint has already
+    # matched the scheme.
+    integ.restore(ckpt.rows(model.particles.key), time=float(sc["time_us"]),
+                  steps=int(sc["steps"]), evaluated=ckpt.evaluated_rows(model.particles.key))
+    integ.bound_counts.update(sc["bound_counts"])
+    model.bounds = StepBounds(**sc["bounds"])
     return {"wall_s": float(sc["wall_s"]), "solve_s": float(sc["solve_s"]),
             "legs": int(sc["legs"])}
 
@@ -359,6 +368,8 @@ def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int, solve_s:
         "rhs_evaluations": model.evaluations,
         "scheme": integ.scheme,
         "cfl": integ.cfl,
+        "viscous_safety": integ.viscous_safety,
+        "steps_set_by": dict(integ.bound_counts),
         "active_terms": sim.active_terms(),
         "units": "cm, g, us, Mbar, kK; energy in Mbar cm3 (1e5 J)",
         "bodies": body_records(sim.scene),

@@ -106,9 +106,7 @@ def trace(comm: MPI.Comm, scene: Scene, *, every: int) -> None:
     integ, model = sim.integrator, sim.model
 
     def energy() -> float:
-        kept = model.dt_stable, model.dt_travel
-        integ.evaluate()
-        model.dt_stable, model.dt_travel = kept
+        integ.evaluate()  # (keeps the pending step bounds)
         return sum(model.energies(integ.state()))
 
     e0 = energy()

@@ -271,6 +271,16 @@ class ElementTerms:
         local[:, :3] = force
         return self._reverse_add(local)[:, :3]
 
+    @property
+    def updated_forces(self) -> npt.NDArray[np.float64]:
+        """Owned element forces (n, 3) the last inelastic update left; local.
+
+        They are the forces at that update's positions with its new plastic strain and
+        damage.
+        """
+        assert self._cached is not None, "no inelastic update yet"
+        return self._cached[1]
+
     # -- once per step ------------------------------------------------------------------
     def strain_rate(self, x: npt.NDArray[np.float64], v: npt.NDArray[np.float64]
                     ) -> npt.NDArray[np.float64]:

@@ -65,8 +65,8 @@ def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
 
 @numba.njit(cache=True, error_model="numpy")
 def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
-                visc_linear, visc_quadratic, conduction, force, dissipation, heat, closing,
-                damping):
+                visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
+                closing, damping, visc_coef):
     """Conservative, viscous and conduction terms of every pair; local.
 
     Args (arrays of owned + halo particles unless noted):
@@ -80,12 +80,16 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
             density replaces eq 4 (:mod:`hybrid_fx.particles.deformation`).
         mass, c, theta, cv: Mass [g], sound speed [cm/us], temperature [kK], c_v.
         visc_linear, visc_quadratic, conduction: Dimensionless coefficients.
+        reach: Pairs closer than this count for ``closing`` [cm]: the kernel reach, within
+            which every pair is listed whenever the lists were built.
         force: (n, 3) accumulates -dU0/dc plus viscous forces [g cm/us^2].
         dissipation: (n,) accumulates viscous dissipation rate [Mbar cm3/us].
         heat: (n,) accumulates conducted heat leaving the particle [Mbar cm3/us].
-        closing: (n,) max approach speed over interacting neighbours [cm/us].
+        closing: (n,) max approach speed over the neighbours within ``reach`` [cm/us].
         damping: (n,) accumulates the viscous rate sum_j coef_ij / m_i [1/us]; an explicit
             step must stay below its inverse.
+        visc_coef: (pairs,) zeros in; receives each viscous pair's coefficient coef_ij
+            [g/us], for :func:`viscous_work`.
     """
     for p in range(pi.shape[0]):
         i, j = pi[p], pj[p]
@@ -111,9 +115,11 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
         wy = v[i, 1] - v[j, 1]
         wz = v[i, 2] - v[j, 2]
         approach = (wx * ex + wy * ey + wz * ez) / r
-        if approach < 0.0:
-            # Every listed pair counts, touching or not, so that the step before first
-            # contact is already short enough not to jump bodies into each other.
+        if approach < 0.0 and r < reach:
+            # Pairs within the reach count, touching or not, so that the step before first
+            # contact is already short enough not to jump bodies into each other; not the
+            # listed pairs beyond it, which depend on when the lists were built (a run
+            # restarted from a checkpoint must take the unbroken run's steps).
             if -approach > closing[i]:
                 closing[i] = -approach
             if -approach > closing[j]:
@@ -132,6 +138,7 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
             hbar = 0.5 * (h[i] + h[j])
             cbar = 0.5 * (c[i] + c[j])
             coef = mbar / hbar * (visc_linear * cbar + visc_quadratic * speed)
+            visc_coef[p] = coef
             damping[i] += coef / mass[i]
             damping[j] += coef / mass[j]
             fx -= coef * wx
@@ -154,24 +161,47 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
 
 
 @numba.njit(cache=True, error_model="numpy")
-def stable_step(h, rho0, rho, c, closing, damping, visc_linear, visc_quadratic, n_owned):
-    """Largest stable step over owned particles [us], before the CFL factor.
+def viscous_work(pi, pj, visc_coef, v_force, v_mid, power):
+    """Rate of kinetic energy the viscous forces remove at the velocities v_mid; local.
 
-    min over particles of l_i / c_eff,i and of 1 / damping_i: l_i = h_i (rho0_i/rho_i)^(1/3)
-    is the compressed spacing, c_eff adds the neighbours' closing speed and the viscosity's
-    signal speed; the viscous rate bound keeps the explicit viscosity from overshooting when a
-    particle has many compressing neighbours at once (first contact at meteoroid speeds).
+    The viscous force of pair p, -coef_p (v_i - v_j) with the velocities ``v_force`` it was
+    evaluated at, does work -coef_p (v_i - v_j) . (u_i - u_j) on velocities u = ``v_mid``.
+    A kick's midpoint velocities make that the kick's exact kinetic-energy change (KE is
+    (p_before + p_after) / 2m . dp), so crediting it to the entropy keeps the energy exact.
+    Half of each pair's work goes to each particle's ``power`` (n,) [Mbar cm3/us].
     """
-    dt = np.inf
+    for p in range(pi.shape[0]):
+        k = visc_coef[p]
+        if k == 0.0:
+            continue
+        i, j = pi[p], pj[p]
+        w = 0.0
+        for d in range(3):
+            w += (v_force[i, d] - v_force[j, d]) * (v_mid[i, d] - v_mid[j, d])
+        e = 0.5 * k * w
+        power[i] += e
+        power[j] += e
+
+
+@numba.njit(cache=True, error_model="numpy")
+def stable_step(h, rho0, rho, c, closing, damping, n_owned):
+    """The wave and viscous-rate step bounds over owned particles [us]; local.
+
+    Returns (wave, rate): min over particles of l_i / (c_i + w_i), with the compressed
+    spacing l_i = h_i (rho0_i/rho_i)^(1/3), the sound speed c_i and the fastest approach
+    w_i of a listed neighbour; and 1 / (2 max_i damping_i), the Gershgorin bound on the
+    inverse of the viscosity's largest rate (:mod:`hybrid_fx.step_bounds`).
+    """
+    wave = np.inf
+    worst = 0.0
     for i in range(n_owned):
         ell = h[i] * (rho0[i] / rho[i]) ** (1.0 / 3.0)
-        ceff = c[i] * (1.0 + visc_linear) + (1.0 + visc_quadratic) * closing[i]
+        ceff = c[i] + closing[i]
         if ceff > 0.0:
             t = ell / ceff
-            if t < dt:
-                dt = t
-        if damping[i] > 0.0:
-            t = 1.0 / damping[i]
-            if t < dt:
-                dt = t
-    return dt
+            if t < wave:
+                wave = t
+        if damping[i] > worst:
+            worst = damping[i]
+    rate = 1.0 / (2.0 * worst) if worst > 0.0 else np.inf
+    return wave, rate

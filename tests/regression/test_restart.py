@@ -19,8 +19,8 @@ from hybrid_fx.solvers.run import run
 from tests.conftest import plate_scene
 
 
-def scene(**changes):
-    doc = plate_scene()
+def scene(scheme="kdk", **changes):
+    doc = plate_scene(scheme=scheme)
     doc["bodies"][1]["velocity"]["speed"] = "2 km/s"
     doc["output"] = {"interval": 0.05}
     doc["resolution"].update(changes)
@@ -40,18 +40,21 @@ def frames(path):
         return times, last["key"][...], last["position"][...], last["velocity"][...]
 
 
-@pytest.fixture(scope="module")
-def legs(tmp_path_factory):
+@pytest.fixture(scope="module", params=["kdk", "2a"])
+def legs(tmp_path_factory, request):
+    # Kick-drift-kick keeps rates between steps (the checkpoint keeps the state they were
+    # evaluated at); RK 2a keeps nothing: both must go on as if never stopped.
     comm = MPI.COMM_WORLD
     whole, parts = folder(tmp_path_factory, "whole"), folder(tmp_path_factory, "parts")
-    run(comm, scene(), whole, progress=False, max_steps=60)
-    first = run(comm, scene(), parts, progress=False, max_steps=30)
-    second = run(comm, scene(), parts, restart=True, progress=False, max_steps=60)
-    return whole, parts, first, second
+    sc = scene(request.param)
+    run(comm, sc, whole, progress=False, max_steps=60)
+    first = run(comm, sc, parts, progress=False, max_steps=30)
+    second = run(comm, sc, parts, restart=True, progress=False, max_steps=60)
+    return whole, parts, first, second, sc.numerics.scheme
 
 
 def test_restart_reproduces_the_unbroken_run(legs):
-    whole, parts, first, second = legs
+    whole, parts, first, second, _ = legs
     a = json.loads((whole / "summary.json").read_text())
     assert first["status"] == "step limit" and first["steps"] == 30
     assert second["steps"] == a["steps"] == 60 and second["legs"] == 2
@@ -62,8 +65,11 @@ def test_restart_reproduces_the_unbroken_run(legs):
     assert second["energy_initial"] == a["energy_initial"]  # the error counts from t = 0
     times_a, key_a, x_a, v_a = frames(whole)
     times_b, key_b, x_b, v_b = frames(parts)
-    # The broken run's series holds the unbroken one's frames plus the one it stopped at.
-    assert sorted(set(times_b) - set(times_a)) == [pytest.approx(first["sim_time_us"])]
+    # The broken run's series holds the unbroken one's frames plus the one it stopped at
+    # (unless that step landed on an output time).
+    stop = first["sim_time_us"]
+    extra = [] if any(abs(t - stop) < 1e-12 for t in times_a) else [pytest.approx(stop)]
+    assert sorted(set(times_b) - set(times_a)) == extra
     assert set(times_a) <= set(times_b)
     assert np.array_equal(key_a, key_b)
     assert np.abs(x_a - x_b).max() < 1e-12  # [cm]; the blocks are 0.4 cm thick
@@ -71,10 +77,10 @@ def test_restart_reproduces_the_unbroken_run(legs):
 
 
 def test_restart_refuses_another_scene_or_a_folder_without_checkpoint(legs, tmp_path):
-    _, parts, _, _ = legs
+    _, parts, _, _, scheme = legs
     with pytest.raises(CheckpointError, match="cell_size differ"):
-        read(parts, scene(cell_size=0.05))
+        read(parts, scene(scheme, cell_size=0.05))
     with pytest.raises(CheckpointError, match="no checkpoint"):
-        read(tmp_path, scene())
-    longer = dataclasses.replace(scene(), end_time=5.0)  # the end time may change
+        read(tmp_path, scene(scheme))
+    longer = dataclasses.replace(scene(scheme), end_time=5.0)  # the end time may change
     assert read(parts, longer).scalars["steps"] == 60

@@ -100,11 +100,44 @@ def test_pair_forces_conserve_momentum_and_dissipate():
     a = rng.uniform(0.0, 1e-4, n)
     mass = np.full(n, 1e-3)
     force, diss, heat, closing, damping = np.zeros((n, 3)), *(np.zeros(n) for _ in range(4))
+    coef = np.zeros(len(pi))
     kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, a, mass,
                         np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009),
-                        0.5, 1.0, 0.1, force, diss, heat, closing, damping)
+                        0.5, 1.0, 0.1, 1.0, force, diss, heat, closing, damping, coef)
     scale = np.abs(force).sum()
     assert scale > 0
     np.testing.assert_allclose(force.sum(axis=0), 0.0, atol=1e-14 * scale)
     assert np.all(diss >= 0) and diss.sum() > 0
     assert abs(heat.sum()) < 1e-14 * np.abs(heat).sum()  # conduction moves heat, makes none
+    # The viscous work at the forces' own velocities is the dissipation they report.
+    power = np.zeros(n)
+    kernels.viscous_work(pi, pj, coef, v, v, power)
+    np.testing.assert_allclose(power, diss, rtol=1e-12, atol=1e-15 * diss.max())
+
+
+def test_viscous_work_at_the_kick_midpoint_is_the_kinetic_energy_the_kick_removes():
+    # Given approaching particles with viscosity only (no pressure: a = 0), When their
+    # momenta are kicked by the viscous forces for dt, Then the kinetic energy lost equals
+    # the viscous work at the kick's midpoint velocities times dt, to round-off (the exact
+    # heating of the kick-drift-kick scheme), whereas the dissipation at the forces' own
+    # velocities differs from it at first order in dt.
+    rng = np.random.default_rng(3)
+    b = bcc_block(3)
+    x = 0.85 * b["x"] + rng.normal(0, 0.003, b["x"].shape)
+    n = len(x)
+    v = rng.normal(0, 0.1, (n, 3))
+    _, (pi, pj, r0) = density(b, x)
+    mass = rng.uniform(0.5e-3, 1.5e-3, n)
+    force, diss, heat, closing, damping = np.zeros((n, 3)), *(np.zeros(n) for _ in range(4))
+    coef = np.zeros(len(pi))
+    kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, np.zeros(n),
+                        np.zeros(n), mass, np.full(n, 0.5), np.ones(n), np.full(n, 0.009),
+                        0.5, 1.0, 0.0, 1.0, force, diss, heat, closing, damping, coef)
+    dt = 0.3 / damping.max()
+    p0 = mass[:, None] * v
+    p1 = p0 + dt * force
+    lost = 0.5 * (np.sum(p0**2, axis=1) - np.sum(p1**2, axis=1)) / mass
+    power = np.zeros(n)
+    kernels.viscous_work(pi, pj, coef, v, 0.5 * (p0 + p1) / mass[:, None], power)
+    assert power.sum() * dt == pytest.approx(lost.sum(), rel=1e-12)
+    assert abs(diss.sum() * dt / lost.sum() - 1.0) > 0.01

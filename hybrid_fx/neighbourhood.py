@@ -1,0 +1,120 @@
+"""Owned plus halo particles and their pair list: what every evaluation reads.
+
+A :class:`Neighbourhood` keeps, for one rank, the static columns of its owned particles and
+of the halo copies it holds of other ranks' particles (the spatial halo of
+:mod:`hybrid_fx.halo`), and the pairs closer than the kernel reach plus a Verlet skin. It
+rebuilds both when some particle has moved more than half the skin since the last build
+(decided together by all ranks). Local arrays are owned rows first, then halo rows.
+
+Collective methods are marked; the arrays themselves are local.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+from mpi4py import MPI
+
+from hybrid_fx.halo import SpatialHalo
+from hybrid_fx.particles import state
+from hybrid_fx.particles.lattice import ParticleSet
+from hybrid_fx.particles.neighbours import neighbour_pairs
+
+#: Verlet skin as a fraction of the kernel reach.
+SKIN_FRACTION = 0.25
+
+
+class Neighbourhood:
+    """Local (owned + halo) particle columns and the pair list of one rank.
+
+    Args:
+        comm: Communicator of the particle set.
+        particles: This rank's owned particles.
+        cv: Specific heat of each owned particle [Mbar cm3/(g kK)].
+        usable: Per owned particle, a flag carried to the halo with the static columns
+            (the deformation-gradient density's usable stencils).
+    """
+
+    def __init__(self, comm: MPI.Comm, particles: ParticleSet, *,
+                 cv: npt.NDArray[np.float64], usable: npt.NDArray[np.bool_]):
+        self.comm = comm
+        self.particles = particles
+        self.cv = cv
+        self.usable = usable
+        reach = max(2.0 * float(particles.h.max(initial=0.0)),
+                    float(particles.ref_rest.max(initial=0.0)))
+        #: The largest interaction distance of any pair [cm] (global).
+        self.kernel_reach = comm.allreduce(reach, op=MPI.MAX)
+        #: How far a particle may move before the lists are rebuilt (twice that) [cm].
+        self.skin = SKIN_FRACTION * self.kernel_reach
+        self.halo = SpatialHalo(comm, reach=self.kernel_reach + self.skin)
+        self._x_built: npt.NDArray[np.float64] | None = None
+        self.need_pairs = True
+        self.rebuilds = 0
+        self.max_halo = 0
+        self.pi = self.pj = np.zeros(0, dtype=np.int32)
+        self.r0 = np.zeros(0)
+
+    @property
+    def size_local(self) -> int:
+        """Number of owned particles."""
+        return self.particles.size_local
+
+    @property
+    def num_ghosts(self) -> int:
+        """Number of halo particles held now."""
+        return self.halo.num_ghosts
+
+    def invalidate(self) -> None:
+        """Force a rebuild at the next :meth:`update` (e.g. after the radii changed)."""
+        self._x_built = None
+
+    def update(self, x: npt.NDArray[np.float64]) -> bool:
+        """Rebuild the halo and mark the pairs stale if a particle moved too far; collective.
+
+        Returns:
+            Whether it rebuilt.
+        """
+        if self._x_built is not None:
+            moved = state.max_displacement_squared(x, self._x_built)
+            if not self.comm.allreduce(moved, op=MPI.MAX) > (0.5 * self.skin) ** 2:
+                return False
+        self._rebuild(x)
+        return True
+
+    def _rebuild(self, x: npt.NDArray[np.float64]) -> None:
+        ps, h = self.particles, self.halo
+        h.build(x)
+        static = np.column_stack([ps.mass, ps.rho0, ps.h, ps.nhat, self.cv, ps.x, self.usable])
+        lf = np.concatenate([static, h.exchange(static)])
+        #: Contiguous local columns mass, rho0, h, nhat, c_v (made once per rebuild).
+        self.columns = tuple(np.ascontiguousarray(lf[:, k]) for k in range(5))
+        #: Local reference positions (n_local, 3) [cm].
+        self.x0 = np.ascontiguousarray(lf[:, 5:8])
+        #: Local usable-stencil flags.
+        self.usable_local = lf[:, 8] > 0.5
+        ints = np.column_stack([ps.kind.astype(np.int64), ps.key, ps.material.astype(np.int64),
+                                ps.body.astype(np.int64)])
+        li = np.concatenate([ints, h.exchange(ints)])
+        self.kind = np.ascontiguousarray(li[:, 0].astype(np.int32))
+        self.key = np.ascontiguousarray(li[:, 1])
+        self.body = np.ascontiguousarray(li[:, 3])
+        self._ref_keys = np.concatenate([ps.ref_keys, h.exchange(ps.ref_keys)])
+        self._ref_rest = np.concatenate([ps.ref_rest, h.exchange(ps.ref_rest)])
+        self._x_built = x.copy()
+        self.rebuilds += 1
+        self.max_halo = max(self.max_halo, h.num_ghosts)
+        self.need_pairs = True
+
+    def local(self, owned: npt.NDArray) -> npt.NDArray:
+        """Owned rows followed by their halo copies; collective (no copy on one rank)."""
+        if self.comm.size == 1:
+            return owned
+        return np.concatenate([owned, self.halo.exchange(owned)])
+
+    def build_pairs(self, xl: npt.NDArray[np.float64]) -> None:
+        """The pairs closer than reach plus skin at local positions ``xl``; local."""
+        self.pi, self.pj, self.r0 = neighbour_pairs(
+            xl, cutoff=self.kernel_reach + self.skin, num_owned=self.size_local,
+            kind=self.kind, key=self.key, ref_keys=self._ref_keys, ref_rest=self._ref_rest)
+        self.need_pairs = False
