@@ -196,18 +196,37 @@ def _mesh_bodies(
     axes: Sequence[Sequence[float] | None],
 ) -> None:
     """Rank-0 part of build_mesh: build, tag, mesh, check and rescale the bodies."""
-    bodies = [list(builder()) for builder in builders]
+    # Geo bodies first; discrete ones (already meshed, e.g. lattice bodies) are added after
+    # the geo mesh exists, so that their node and element tags follow gmsh's own.
+    discrete = [bool(getattr(builder, "discrete", False)) for builder in builders]
+    bodies: list[list[int]] = [[] if d else list(builder())
+                               for builder, d in zip(builders, discrete, strict=True)]
     gmsh.model.geo.synchronize()
     seen: set[int] = set()
-    for k, volumes in enumerate(bodies):
+
+    def tag(k: int) -> None:
+        volumes = bodies[k]
         if not volumes or seen.intersection(volumes):
             raise ValueError(f"body {k} has no volumes or shares them with another body")
         seen.update(volumes)
         gmsh.model.addPhysicalGroup(3, volumes, tag=k + 1, name=f"body_{k}")
+
+    for k in range(len(builders)):
+        if not discrete[k]:
+            tag(k)
+    gmsh.model.mesh.generate(3)
+    for k, builder in enumerate(builders):
+        if discrete[k]:
+            bodies[k] = list(builder())
+            tag(k)
+    if any(discrete):
+        # DOLFINx reads the nodes as tags 1..n without gaps; gmsh's own meshing may leave
+        # some, after which the discrete nodes were numbered.
+        gmsh.model.mesh.renumberNodes()
+        gmsh.model.mesh.renumberElements()
     stray = {tag for _, tag in gmsh.model.getEntities(3)} - seen
     if stray:
         raise ValueError(f"volumes {sorted(stray)} belong to no body")
-    gmsh.model.mesh.generate(3)
     for k, volumes in enumerate(bodies):
         for v in volumes:
             types = [int(t) for t in gmsh.model.mesh.getElementTypes(3, v)]
@@ -254,7 +273,9 @@ def build_mesh(
         comm: Communicator the mesh is distributed over.
         builders: Callables that each add one body to the current gmsh model with the geo
             kernel and return its volume tags (e.g. functools.partial of
-            :func:`hybrid_fx.geometry.bodies.plate`). Body k is builders[k].
+            :func:`hybrid_fx.geometry.bodies.plate`), or, with a true attribute
+            ``discrete``, add an already meshed discrete volume after the geo bodies are
+            meshed (:class:`hybrid_fx.geometry.lattice.LatticeBody`). Body k is builders[k].
         scale_to_volume: Per body, None or the volume (cm^3) its hexahedra must sum to;
             the body's nodes are scaled about its centroid to match, e.g. to give a
             faceted sphere its analytic volume and hence its analytic mass.

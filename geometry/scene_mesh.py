@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import partial
 
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
+from hybrid_fx.geometry import lattice
 from hybrid_fx.geometry.bodies import cylinder, plate, sphere
 from hybrid_fx.geometry.mesh import build_mesh
 from hybrid_fx.scene import Scene
@@ -30,7 +32,7 @@ def scene_mesh(comm: MPI.Comm, scene: Scene):
     Returns:
         (mesh, cell_body): the DOLFINx mesh and each owned cell's body index.
     """
-    builders = []
+    builders: list[Callable[[], list[int]]] = []
     volumes: list[float | None] = []
     axes: list[tuple[float, float, float] | None] = []
     h = scene.cell_size
@@ -43,20 +45,26 @@ def scene_mesh(comm: MPI.Comm, scene: Scene):
                                     lateral_cell_size=h, fine_region=body.fine_region))
             volumes.append(None)
         elif isinstance(body, Cylinder):
-            builders.append(partial(cylinder, radius=body.radius, length=body.length,
-                                    center=body.center, axis=body.axis, cell_size=h,
-                                    inner_radius=body.inner_radius))
-            # Chords of the circular edges: scale to the analytic volume (hence mass).
+            shape = dict(radius=body.radius, length=body.length, center=body.center,
+                         axis=body.axis, cell_size=h, inner_radius=body.inner_radius)
+            builders.append(lattice.cylinder(**shape) if scene.curved_bodies == "lattice"
+                            else partial(cylinder, **shape))
+            # Chords or steps of the circular edges: scale to the analytic volume (mass).
             volumes.append(analytic_volume(body))
             axes.append(body.axis)
             continue
         else:
             assert isinstance(body, Sphere)
-            builders.append(partial(sphere, radius=body.radius, center=body.center,
-                                    cells_per_block_edge=sphere_cells_per_block_edge(
-                                        body.radius, h)))
-            # The faceted sphere is a few percent small: scale it to the analytic volume so
-            # that its mass is rho0 * 4/3 pi r^3.
+            if scene.curved_bodies == "lattice":
+                builders.append(lattice.sphere(radius=body.radius, center=body.center,
+                                               direction=body.velocity.direction,
+                                               cell_size=h))
+            else:
+                builders.append(partial(sphere, radius=body.radius, center=body.center,
+                                        cells_per_block_edge=sphere_cells_per_block_edge(
+                                            body.radius, h)))
+            # The faceted or stepped sphere is a few percent off: scale it to the analytic
+            # volume so that its mass is rho0 * 4/3 pi r^3.
             volumes.append(analytic_volume(body))
         axes.append(None)
     mesh, tags = build_mesh(comm, builders, scale_to_volume=volumes, scale_axes=axes)

@@ -91,3 +91,31 @@ def extremes(comm: MPI.Comm, y: npt.NDArray[np.float64], particles: ParticleSet,
     fast, hot = (max(r[j] for r in comm.allgather(local)) for j in range(2))
     return (f"fastest particle {fast[1]} at {fast[0] * 10:.4g} km/s, hottest particle "
             f"{hot[1]} at {hot[0] * 1000:.4g} K")
+
+
+#: A particle's cell-size equivalent is this times its radius h_p: on a cube of edge a,
+#: h_p is half the corner-centre distance a sqrt(3) / 2, so 4 h_p / sqrt(3) = a.
+CELL_SIZE_PER_RADIUS = 4.0 / np.sqrt(3.0)
+
+
+def cell_sizes_by_body(comm: MPI.Comm, particles: ParticleSet, names: list[str]
+                       ) -> dict[str, dict[str, float]]:
+    """Median and smallest cell-size equivalent 4 h_p / sqrt(3) [cm] of each body; collective.
+
+    h_p is the radius after the at-rest cap, the spacing the wave step bound uses, so the
+    smallest value names the cells that set the step before contact. Every rank returns the
+    same mapping (body name -> {"median", "min"}).
+    """
+    ell = CELL_SIZE_PER_RADIUS * particles.h
+    parts = comm.gather((particles.body, ell), root=0)
+    out: dict[str, dict[str, float]] | None = None
+    if comm.rank == 0:
+        assert parts is not None
+        body = np.concatenate([p[0] for p in parts])
+        sizes = np.concatenate([p[1] for p in parts])
+        out = {}
+        for k, name in enumerate(names):
+            mine = sizes[body == k]
+            if mine.size:
+                out[name] = {"median": float(np.median(mine)), "min": float(mine.min())}
+    return comm.bcast(out, root=0)
