@@ -180,7 +180,7 @@ def eos_point(
     return u, p, theta, c2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def eos_arrays(
     material: npt.NDArray[np.int32], rho: npt.NDArray[np.float64], s: npt.NDArray[np.float64],
     params: npt.NDArray[np.float64], tables: npt.NDArray[np.float64],
@@ -192,7 +192,7 @@ def eos_arrays(
     ``params`` is (n_materials, N_PARAMS) and ``tables`` (n_materials, 3, n_nodes), all
     materials' tables padded to one length by :func:`stack_tables`.
     """
-    for i in range(rho.shape[0]):
+    for i in numba.prange(rho.shape[0]):  # independent particles: numba's threads share them
         m = material[i]
         ui, pi, ti, c2 = eos_point(rho[i], s[i], params[m], tables[m])
         u[i] = ui

@@ -64,6 +64,17 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--particles", type=int, default=100_000, help="lattice size (default 1e5)")
     b.add_argument("--steps", type=int, default=20, help="timed steps (default 20)")
     b.add_argument("--ranks", default="1,2", help="rank counts to measure (default 1,2)")
+    b.add_argument("--threads", default="1,2",
+                   help="threads per rank to measure (default 1,2; only combinations that "
+                        "fit the cores run)")
+    b.add_argument("--shot-cell-size", default="0.5 mm", metavar="L",
+                   help="cell size of the Piekutowski shot (default 0.5 mm, ~40k particles)")
+    b.add_argument("--shot-end-time", default="8 us", metavar="T",
+                   help="simulated time of the shot (default 8 us)")
+    b.add_argument("--shot-ranks", type=int, default=2, metavar="N",
+                   help="ranks of the shot (default 2, one thread each)")
+    b.add_argument("--no-shot", action="store_true", help="only the lattice figures")
+    b.add_argument("--only-shot", action="store_true", help="only the shot")
     b.add_argument("--model", default="particles,hybrid",
                    help="particles (hydrodynamic), hybrid (with element strength), or both")
     b.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -88,6 +99,36 @@ def _petsc_options(text: str) -> dict[str, str]:
     return opts
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its affinity mask where the OS has one)."""
+    import os
+
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def configure_threads(comm) -> int:
+    """Set numba's threads per rank; returns them. Collective (a shared-memory split).
+
+    NUMBA_NUM_THREADS, where set, decides. Otherwise the ranks on one node share its cores:
+    ``mpirun -n 2`` on two cores gives each rank one thread, a single rank gets both.
+    """
+    import os
+
+    import numba
+    from mpi4py import MPI
+
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    local_ranks = node.Get_size()
+    node.Free()
+    if "NUMBA_NUM_THREADS" in os.environ:
+        return numba.get_num_threads()
+    threads = max(1, min(available_cores() // local_ranks, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(threads)
+    return threads
+
+
 def _default_out(scene_name: str) -> Path:
     base = Path("out") / scene_name
     path, k = base, 1
@@ -107,6 +148,7 @@ def _run(args: argparse.Namespace) -> int:
 
     comm = MPI.COMM_WORLD
     configure_logging(comm)
+    threads = configure_threads(comm)
     try:
         # Every rank validates the scene itself: no collective before the input is known good.
         scene = load_scene(args.scene, end_time=args.end_time,
@@ -137,7 +179,7 @@ def _run(args: argparse.Namespace) -> int:
     except NumericalBlowUp:
         return EXIT_DIVERGED
     if comm.rank == 0:
-        log.info("output in %s", out)
+        log.info("output in %s (%d rank(s) x %d thread(s))", out, comm.size, threads)
     return EXIT_INTERRUPTED if summary["status"] == "interrupted" else 0
 
 
@@ -152,8 +194,21 @@ def _bench(args: argparse.Namespace) -> int:
     if args.worker:
         return bench.worker(particles=args.particles, steps=args.steps,
                             strength=models == ["hybrid"])
-    results = bench.measure(particles=args.particles, steps=args.steps,
-                            ranks=[int(r) for r in args.ranks.split(",")], models=models)
+    try:
+        ranks = [int(r) for r in args.ranks.split(",")]
+        threads = [int(t) for t in args.threads.split(",")]
+    except ValueError:
+        print(f"hybrid-fx: error: --ranks/--threads: expected comma-separated integers, given "
+              f"{args.ranks!r}/{args.threads!r}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    results: dict = {"results": []}
+    if not args.only_shot:
+        results = bench.measure(particles=args.particles, steps=args.steps, ranks=ranks,
+                                threads=threads, models=models)
+    if not args.no_shot:
+        results["shot"] = bench.shot(cell_size=args.shot_cell_size,
+                                     end_time=args.shot_end_time, ranks=args.shot_ranks,
+                                     threads=1)
     print(json.dumps(results, indent=2) if args.json else bench.table(results))
     return 0
 

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import copy
 import csv
+import functools
 import itertools
 import json
 import logging
+import os
 import re
 import shlex
 import shutil
@@ -27,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_fx.scene import SceneError, parse_scene
-from hybrid_fx.solvers.cli import EXIT_DIVERGED
+from hybrid_fx.solvers.cli import EXIT_DIVERGED, available_cores
 from hybrid_fx.units import Dimension, UnitError, parse_quantity, to_unit
 
 log = logging.getLogger("hybrid_fx")
@@ -368,13 +370,19 @@ def _read_json(path: Path) -> dict[str, Any]:
     return data if isinstance(data, dict) else {}
 
 
-def subprocess_runner(folder: Path, settings: Settings, overwrite: bool) -> Outcome:
+def subprocess_runner(folder: Path, settings: Settings, overwrite: bool, *,
+                      cores: int | None = None) -> Outcome:
     """The default runner: ``hybrid-fx run`` then ``hybrid-fx analyze``, as subprocesses.
 
     Runs ``folder/scene.toml`` into ``folder/run``; their output goes to ``folder/log.txt``.
     A run that was stopped before it finished (a checkpoint and no summary, or status
-    "interrupted") goes on from its checkpoint instead of starting again.
+    "interrupted") goes on from its checkpoint instead of starting again. ``cores``: the
+    cores this run may use (its ranks share them as numba threads); None lets the run take
+    the node's (``hybrid-fx run``'s own rule). NUMBA_NUM_THREADS, where set, decides.
     """
+    env = dict(os.environ)
+    if cores is not None and "NUMBA_NUM_THREADS" not in env:
+        env["NUMBA_NUM_THREADS"] = str(max(1, cores // settings.ranks))
     cli, run_dir = [sys.executable, "-m", "hybrid_fx.solvers.cli"], folder / "run"
     cmd = [*cli, "run", str(folder / "scene.toml"), "--out", str(run_dir), "--no-progress"]
     stopped = _read_json(run_dir / "summary.json").get("status") in (None, "interrupted")
@@ -391,7 +399,8 @@ def subprocess_runner(folder: Path, settings: Settings, overwrite: bool) -> Outc
     with open(folder / "log.txt", "w") as out:
         out.write(f"$ {shlex.join(cmd)}\n")
         out.flush()
-        code = subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT, check=False).returncode
+        code = subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT, check=False,
+                              env=env).returncode
         summary = _read_json(run_dir / "summary.json")
         if code != 0:
             return Outcome(code, summary, None, "run")
@@ -552,17 +561,20 @@ def plot_limit(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | None = None,
-              runner: Runner = subprocess_runner) -> Path:
+              runner: Runner | None = None) -> Path:
     """Validate a study (see :func:`load_study`), run what is not done yet, write the results.
 
     Runs ``jobs`` variants (or ballistic-limit speeds) at once through ``runner`` (a fake one
-    in tests). Returns the study folder, holding ``results.csv`` and, for a ballistic-limit
+    in tests; by default :func:`subprocess_runner`, each run on its share of the cores, so
+    that the runs' threads do not compete for them). Returns the study folder, holding ``results.csv`` and, for a ballistic-limit
     search, ``ballistic_limit.csv`` and ``ballistic_limit.png``.
 
     Raises:
         StudyError: If the study file or any variant is bad (before anything runs).
     """
     study = load_study(path, out=out, jobs=jobs)
+    if runner is None:
+        runner = functools.partial(subprocess_runner, cores=max(1, available_cores() // study.jobs))
     study.out.mkdir(parents=True, exist_ok=True)
     pool = ThreadPoolExecutor(max_workers=study.jobs)
     try:

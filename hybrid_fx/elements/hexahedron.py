@@ -55,6 +55,10 @@ for _table in (CORNERS, _DN_CENTROID, _GAUSS, _DN_GAUSS):
     _table.setflags(write=False)
 del _table, _FACTORS, _SIGNS, _G1
 
+#: Elements per thread below which a kernel runs on one thread (numba's threads cost a
+#: few microseconds to start).
+MIN_ELEMENTS_PER_THREAD = 2_000
+
 
 def _checked_corners(x: npt.ArrayLike, name: str) -> npt.NDArray[np.float64]:
     corners = np.ascontiguousarray(x, dtype=np.float64)
@@ -122,19 +126,14 @@ def deformation_gradients(x: npt.ArrayLike, B: npt.ArrayLike) -> npt.NDArray[np.
 
 
 @numba.njit(cache=True, error_model="numpy")
-def shear_kernel(x, B, V0, mu, d, Ep, active, energy, forces, S, F):
-    """Eq 12 energy, forces, stress and F of every active element; local, never raises.
-
-    Writes energy (n,), forces (n, 8, 3), S (n, 3, 3) and F (n, 3, 3) in place; rows of
-    inactive or degenerate (det F = 0) elements are left as they came (the wrapper zeros them).
-    See :func:`shear_forces` for the arguments.
-    """
+def _shear_kernel_range(lo, hi, x, B, V0, mu, d, Ep, active, energy, forces, S, F):
+    """:func:`shear_kernel` over the elements [lo, hi); local."""
     f = np.empty((3, 3))
     c = np.empty((3, 3))
     ee = np.empty((3, 3))
     p = np.empty((3, 3))
     cof = np.empty((3, 3))
-    for e in range(x.shape[0]):
+    for e in range(lo, hi):
         if not active[e]:
             continue  # a failed element carries nothing: skip all of its arithmetic
         for i in range(3):
@@ -187,6 +186,29 @@ def shear_kernel(x, B, V0, mu, d, Ep, active, energy, forces, S, F):
             for i in range(3):
                 forces[e, k, i] = -(p[i, 0] * B[e, k, 0] + p[i, 1] * B[e, k, 1]
                                     + p[i, 2] * B[e, k, 2])
+
+
+def shear_kernel(x, B, V0, mu, d, Ep, active, energy, forces, S, F):
+    """Eq 12 energy, forces, stress and F of every active element; local, never raises.
+
+    Writes energy (n,), forces (n, 8, 3), S (n, 3, 3) and F (n, 3, 3) in place; rows of
+    inactive or degenerate (det F = 0) elements are left as they came (the wrapper zeros them).
+    See :func:`shear_forces` for the arguments.
+    """
+    n = x.shape[0]
+    nt = max(1, min(numba.get_num_threads(), n // MIN_ELEMENTS_PER_THREAD))
+    if nt == 1:
+        _shear_kernel_range(0, n, x, B, V0, mu, d, Ep, active, energy, forces, S, F)
+    else:
+        _shear_kernel_threads(nt, x, B, V0, mu, d, Ep, active, energy, forces, S, F)
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _shear_kernel_threads(nt, x, B, V0, mu, d, Ep, active, energy, forces, S, F):
+    n = x.shape[0]
+    for t in numba.prange(nt):
+        _shear_kernel_range(n * t // nt, n * (t + 1) // nt, x, B, V0, mu, d, Ep, active,
+                            energy, forces, S, F)
 
 
 def shear_forces(

@@ -25,6 +25,8 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from hybrid_fx.elements.hexahedron import MIN_ELEMENTS_PER_THREAD
+
 #: Hexahedron faces as corner cycles (DOLFINx order), each ordered so that the right-hand rule
 #: gives the outward normal: x = 0, x = 1, y = 0, y = 1, z = 0, z = 1.
 FACES = np.array(
@@ -32,7 +34,6 @@ FACES = np.array(
     dtype=np.int64,
 )
 FACES.setflags(write=False)
-
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _centroid_from_apex(x, xc, e, f):
@@ -122,15 +123,11 @@ def reference_pyramid_volumes(X0: npt.ArrayLike, Xc: npt.ArrayLike) -> npt.NDArr
 
 
 @numba.njit(cache=True, error_model="numpy")
-def tension_kernel(x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J):
-    """Eq 11 energy, forces and pyramid Jacobians of every active element; local, never raises.
-
-    Accumulates into energy (n,), fcorner (n, 8, 3), fcentre (n, 3) and writes J (n, 6), all
-    pre-zeroed; rows of inactive elements are left untouched. See :func:`tension_forces`.
-    """
+def _tension_kernel_range(lo, hi, x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J):
+    """:func:`tension_kernel` over the elements [lo, hi); local."""
     du = np.empty((4, 3))  # dV/d(corner i of the face), centroid share not yet added
     dg = np.empty(3)  # dV/dg
-    for e in range(x.shape[0]):
+    for e in range(lo, hi):
         if not active[e]:
             continue  # a failed element carries nothing: skip all of its arithmetic
         for f in range(6):
@@ -168,6 +165,28 @@ def tension_kernel(x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J):
                     gk = du[i, m] + 0.25 * dg[m]
                     fcorner[e, k, m] -= scale * gk
                     fcentre[e, m] += scale * gk
+
+
+def tension_kernel(x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J):
+    """Eq 11 energy, forces and pyramid Jacobians of every active element; local, never raises.
+
+    Accumulates into energy (n,), fcorner (n, 8, 3), fcentre (n, 3) and writes J (n, 6), all
+    pre-zeroed; rows of inactive elements are left untouched. See :func:`tension_forces`.
+    """
+    n = x.shape[0]
+    nt = max(1, min(numba.get_num_threads(), n // MIN_ELEMENTS_PER_THREAD))
+    if nt == 1:
+        _tension_kernel_range(0, n, x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J)
+    else:
+        _tension_kernel_threads(nt, x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J)
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _tension_kernel_threads(nt, x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J):
+    n = x.shape[0]
+    for t in numba.prange(nt):
+        _tension_kernel_range(n * t // nt, n * (t + 1) // nt, x, xc, V0p, kappa, D, active,
+                              energy, fcorner, fcentre, J)
 
 
 def tension_forces(

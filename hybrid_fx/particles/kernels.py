@@ -2,6 +2,9 @@
 
 All functions are local, compiled and never raise; they read plain arrays and accumulate into
 arrays sized for owned + halo particles (halo rows come out incomplete and are ignored).
+The pair passes use numba's threads: each thread sums its share of the pairs into sums of
+its own, which are then added (pairs scatter to both particles, so threads may not share
+one sum); the result differs from one thread's by round-off only.
 
 Density (eqs 1, 2, 4, 5 as read in DESIGN.md section 5):
 
@@ -28,6 +31,28 @@ import numpy as np
 REST_TOLERANCE = 1e-12
 
 
+#: Weight of a neighbour's approach speed w in the wave bound l / (c + 2 w): at a closing
+#: speed well above the sound speed a step may close at most CFL / 2 of a spacing, since
+#: the contact kernel (eq 5) stiffens over that distance (with weight 1, first contact at
+#: 20 km/s reversed pairs within one kick: docs/stability.md).
+CLOSING_WEIGHT = 2.0
+
+#: Pairs per thread below which a pair kernel runs on one thread (the per-thread sums and
+#: their reduction cost more than they save).
+MIN_PAIRS_PER_THREAD = 20_000
+
+
+def _threads(m: int) -> int:
+    """Threads for a pass over m pairs: numba's thread count, fewer for short lists."""
+    return max(1, min(numba.get_num_threads(), m // MIN_PAIRS_PER_THREAD))
+
+
+@numba.njit(cache=True, inline="always")
+def _chunk(m, t, nt):
+    """The pair range [lo, hi) of thread t of nt."""
+    return m * t // nt, m * (t + 1) // nt
+
+
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _separation(x, i, j):
     """x_i - x_j and its length; local."""
@@ -38,16 +63,9 @@ def _separation(x, i, j):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
-    """Add the eq 4 sums to ``rho`` (pre-filled with rho0), eq 5's to ``rho_contact``; local.
-
-    Pairs with r0 > 0 are reference pairs (eq 4), r0 == 0 contact pairs (eq 5); r0 < 0 marks
-    a bonded pair that takes neither (:mod:`hybrid_fx.particles.deformation`).
-
-    The two are kept apart so that the eq 4 reference density can be replaced
-    (:mod:`hybrid_fx.particles.deformation`); the density is their sum.
-    """
-    for p in range(pi.shape[0]):
+def _density_range(lo, hi, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
+    """:func:`kernel_density` over the pairs [lo, hi); local."""
+    for p in range(lo, hi):
         i, j = pi[p], pj[p]
         _, _, _, r = _separation(x, i, j)
         if r0[p] > 0.0:
@@ -63,35 +81,43 @@ def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
                 rho_contact[j] += rho0[i] * beta * (1.0 - r / (2.0 * h[i]))
 
 
-@numba.njit(cache=True, error_model="numpy")
-def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
-                visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
-                closing, damping, visc_coef):
-    """Conservative, viscous and conduction terms of every pair; local.
+def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
+    """Add the eq 4 sums to ``rho`` (pre-filled with rho0), eq 5's to ``rho_contact``; local.
 
-    Args (arrays of owned + halo particles unless noted):
-        pi, pj, r0: Pair list and reference rest distances (0: a contact pair, eq 5;
-            negative: a bonded pair with neither term, see :mod:`.deformation`).
-        x, v: Positions [cm] and velocities [cm/us], (n, 3).
-        rho0, h, nhat: Reference density, radius, reference-neighbour count.
-        beta: 1/(2 alpha^3) of eq 5.
-        a: m P / rho^2 [Mbar cm3 * cm3/g].
-        a_ref: The same for the eq 4 reference terms: a, or 0 where the deformation-gradient
-            density replaces eq 4 (:mod:`hybrid_fx.particles.deformation`).
-        mass, c, theta, cv: Mass [g], sound speed [cm/us], temperature [kK], c_v.
-        visc_linear, visc_quadratic, conduction: Dimensionless coefficients.
-        reach: Pairs closer than this count for ``closing`` [cm]: the kernel reach, within
-            which every pair is listed whenever the lists were built.
-        force: (n, 3) accumulates -dU0/dc plus viscous forces [g cm/us^2].
-        dissipation: (n,) accumulates viscous dissipation rate [Mbar cm3/us].
-        heat: (n,) accumulates conducted heat leaving the particle [Mbar cm3/us].
-        closing: (n,) max approach speed over the neighbours within ``reach`` [cm/us].
-        damping: (n,) accumulates the viscous rate sum_j coef_ij / m_i [1/us]; an explicit
-            step must stay below its inverse.
-        visc_coef: (pairs,) zeros in; receives each viscous pair's coefficient coef_ij
-            [g/us], for :func:`viscous_work`.
+    Pairs with r0 > 0 are reference pairs (eq 4), r0 == 0 contact pairs (eq 5); r0 < 0 marks
+    a bonded pair that takes neither (:mod:`hybrid_fx.particles.deformation`).
+
+    The two are kept apart so that the eq 4 reference density can be replaced
+    (:mod:`hybrid_fx.particles.deformation`); the density is their sum.
     """
-    for p in range(pi.shape[0]):
+    m = pi.shape[0]
+    nt = _threads(m)
+    if nt == 1:
+        _density_range(0, m, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact)
+    else:
+        _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact)
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
+    m = pi.shape[0]
+    n = rho.shape[0]
+    buf = np.zeros((nt, 2, n))  # one set of sums per thread: pairs scatter to i and j
+    for t in numba.prange(nt):
+        lo, hi = _chunk(m, t, nt)
+        _density_range(lo, hi, pi, pj, r0, x, rho0, h, nhat, beta, buf[t, 0], buf[t, 1])
+    for i in numba.prange(n):
+        for t in range(nt):
+            rho[i] += buf[t, 0, i]
+            rho_contact[i] += buf[t, 1, i]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
+                  cv, visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
+                  closing, damping, visc_coef):
+    """:func:`pair_forces` over the pairs [lo, hi); local."""
+    for p in range(lo, hi):
         i, j = pi[p], pj[p]
         ex, ey, ez, r = _separation(x, i, j)
         if r == 0.0:
@@ -160,17 +186,73 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
         force[j, 2] -= fz
 
 
-@numba.njit(cache=True, error_model="numpy")
-def viscous_work(pi, pj, visc_coef, v_force, v_mid, power):
-    """Rate of kinetic energy the viscous forces remove at the velocities v_mid; local.
+def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
+                visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
+                closing, damping, visc_coef):
+    """Conservative, viscous and conduction terms of every pair; local.
 
-    The viscous force of pair p, -coef_p (v_i - v_j) with the velocities ``v_force`` it was
-    evaluated at, does work -coef_p (v_i - v_j) . (u_i - u_j) on velocities u = ``v_mid``.
-    A kick's midpoint velocities make that the kick's exact kinetic-energy change (KE is
-    (p_before + p_after) / 2m . dp), so crediting it to the entropy keeps the energy exact.
-    Half of each pair's work goes to each particle's ``power`` (n,) [Mbar cm3/us].
+    Args (arrays of owned + halo particles unless noted):
+        pi, pj, r0: Pair list and reference rest distances (0: a contact pair, eq 5;
+            negative: a bonded pair with neither term, see :mod:`.deformation`).
+        x, v: Positions [cm] and velocities [cm/us], (n, 3).
+        rho0, h, nhat: Reference density, radius, reference-neighbour count.
+        beta: 1/(2 alpha^3) of eq 5.
+        a: m P / rho^2 [Mbar cm3 * cm3/g].
+        a_ref: The same for the eq 4 reference terms: a, or 0 where the deformation-gradient
+            density replaces eq 4 (:mod:`hybrid_fx.particles.deformation`).
+        mass, c, theta, cv: Mass [g], sound speed [cm/us], temperature [kK], c_v.
+        visc_linear, visc_quadratic, conduction: Dimensionless coefficients.
+        reach: Pairs closer than this count for ``closing`` [cm]: the kernel reach, within
+            which every pair is listed whenever the lists were built.
+        force: (n, 3) accumulates -dU0/dc plus viscous forces [g cm/us^2].
+        dissipation: (n,) accumulates viscous dissipation rate [Mbar cm3/us].
+        heat: (n,) accumulates conducted heat leaving the particle [Mbar cm3/us].
+        closing: (n,) max approach speed over the neighbours within ``reach`` [cm/us].
+        damping: (n,) accumulates the viscous rate sum_j coef_ij / m_i [1/us]; an explicit
+            step must stay below its inverse.
+        visc_coef: (pairs,) zeros in; receives each viscous pair's coefficient coef_ij
+            [g/us], for :func:`viscous_work`.
     """
-    for p in range(pi.shape[0]):
+    m = pi.shape[0]
+    nt = _threads(m)
+    if nt == 1:
+        _forces_range(0, m, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
+                      cv, visc_linear, visc_quadratic, conduction, reach, force, dissipation,
+                      heat, closing, damping, visc_coef)
+    else:
+        _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
+                        cv, visc_linear, visc_quadratic, conduction, reach, force, dissipation,
+                        heat, closing, damping, visc_coef)
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
+                    visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
+                    closing, damping, visc_coef):
+    m = pi.shape[0]
+    n = force.shape[0]
+    fbuf = np.zeros((nt, n, 3))
+    sbuf = np.zeros((nt, 4, n))  # dissipation, heat, closing, damping
+    for t in numba.prange(nt):
+        lo, hi = _chunk(m, t, nt)
+        _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
+                      cv, visc_linear, visc_quadratic, conduction, reach, fbuf[t],
+                      sbuf[t, 0], sbuf[t, 1], sbuf[t, 2], sbuf[t, 3], visc_coef)
+    for i in numba.prange(n):
+        for t in range(nt):
+            for d in range(3):
+                force[i, d] += fbuf[t, i, d]
+            dissipation[i] += sbuf[t, 0, i]
+            heat[i] += sbuf[t, 1, i]
+            if sbuf[t, 2, i] > closing[i]:
+                closing[i] = sbuf[t, 2, i]
+            damping[i] += sbuf[t, 3, i]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, power):
+    """:func:`viscous_work` over the pairs [lo, hi); local."""
+    for p in range(lo, hi):
         k = visc_coef[p]
         if k == 0.0:
             continue
@@ -178,16 +260,51 @@ def viscous_work(pi, pj, visc_coef, v_force, v_mid, power):
         w = 0.0
         for d in range(3):
             w += (v_force[i, d] - v_force[j, d]) * (v_mid[i, d] - v_mid[j, d])
+        if w <= 0.0:
+            continue  # the pair's relative velocity turned within the kick: no heat, never cold
         e = 0.5 * k * w
         power[i] += e
         power[j] += e
+
+
+def viscous_work(pi, pj, visc_coef, v_force, v_mid, power):
+    """Rate of kinetic energy the viscous forces remove at the velocities v_mid; local.
+
+    The viscous force of pair p, -coef_p (v_i - v_j) with the velocities ``v_force`` it was
+    evaluated at, does work -coef_p (v_i - v_j) . (u_i - u_j) on velocities u = ``v_mid``.
+    A kick's midpoint velocities make that the kick's exact kinetic-energy change (KE is
+    (p_before + p_after) / 2m . dp), so crediting it to the entropy keeps the energy exact.
+    Half of each pair's work goes to each particle's ``power`` (n,) [Mbar cm3/us]. A pair
+    whose relative velocity turned within the kick (work < 0: a step too long for the
+    contact) is credited nothing rather than cooled: dissipation stays >= 0 per pair, and
+    the energy error then shows the overshoot.
+    """
+    m = pi.shape[0]
+    nt = _threads(m)
+    if nt == 1:
+        _work_range(0, m, pi, pj, visc_coef, v_force, v_mid, power)
+    else:
+        _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power)
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power):
+    m = pi.shape[0]
+    n = power.shape[0]
+    buf = np.zeros((nt, n))
+    for t in numba.prange(nt):
+        lo, hi = _chunk(m, t, nt)
+        _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, buf[t])
+    for i in numba.prange(n):
+        for t in range(nt):
+            power[i] += buf[t, i]
 
 
 @numba.njit(cache=True, error_model="numpy")
 def stable_step(h, rho0, rho, c, closing, damping, n_owned):
     """The wave and viscous-rate step bounds over owned particles [us]; local.
 
-    Returns (wave, rate): min over particles of l_i / (c_i + w_i), with the compressed
+    Returns (wave, rate): min over particles of l_i / (c_i + 2 w_i), with the compressed
     spacing l_i = h_i (rho0_i/rho_i)^(1/3), the sound speed c_i and the fastest approach
     w_i of a listed neighbour; and 1 / (2 max_i damping_i), the Gershgorin bound on the
     inverse of the viscosity's largest rate (:mod:`hybrid_fx.step_bounds`).
@@ -196,7 +313,7 @@ def stable_step(h, rho0, rho, c, closing, damping, n_owned):
     worst = 0.0
     for i in range(n_owned):
         ell = h[i] * (rho0[i] / rho[i]) ** (1.0 / 3.0)
-        ceff = c[i] + closing[i]
+        ceff = c[i] + CLOSING_WEIGHT * closing[i]
         if ceff > 0.0:
             t = ell / ceff
             if t < wave:

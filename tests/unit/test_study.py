@@ -246,6 +246,24 @@ def test_subprocess_runner_command_lines(tmp_path, monkeypatch):
     assert "$ " in (tmp_path / "log.txt").read_text()
 
 
+def test_subprocess_runner_gives_each_rank_its_share_of_the_cores(tmp_path, monkeypatch):
+    envs = []
+
+    def fake_run(cmd, **kwargs):
+        envs.append(kwargs.get("env"))
+        return subprocess.CompletedProcess(cmd, 0, stdout="{}")
+
+    monkeypatch.setattr(subprocess, "run", fake_run)
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    subprocess_runner(tmp_path, Settings(ranks=2), True, cores=8)
+    assert envs[0]["NUMBA_NUM_THREADS"] == "4"  # 8 cores, 2 ranks
+    subprocess_runner(tmp_path, Settings(ranks=4), True, cores=2)
+    assert envs[-2]["NUMBA_NUM_THREADS"] == "1"  # never below one
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "3")  # the user's setting wins
+    subprocess_runner(tmp_path, Settings(ranks=2), True, cores=8)
+    assert envs[-2]["NUMBA_NUM_THREADS"] == "3"
+
+
 def test_subprocess_runner_goes_on_from_the_checkpoint_of_a_stopped_run(tmp_path, monkeypatch):
     from hybrid_fx.checkpoint import FILE
     from hybrid_fx.solvers.study import CHECKPOINT

@@ -169,3 +169,25 @@ def test_inverted_current_element_is_its_mirror_image():
     e2, forces, _, _ = shear(mirrored, X0)
     np.testing.assert_allclose(e2, e1, rtol=1e-12)
     assert np.isfinite(forces).all()
+
+
+def test_threaded_shear_kernel_writes_what_one_thread_writes():
+    # Given 50 distorted, partly plastic, partly failed elements, When the kernel runs on
+    # three element ranges at once, Then every output row equals one thread's exactly (each
+    # element's arithmetic is its own).
+    n = 50
+    X0 = distorted(n, seed=1)
+    x = distorted(n, seed=2) * 1.02
+    rng = np.random.default_rng(3)
+    args = (x, hx.reference_gradients(X0), hx.reference_volumes(X0), np.full(n, MU),
+            rng.uniform(0, 0.5, n), 0.01 * rng.standard_normal((n, 3, 3)), rng.random(n) > 0.2)
+
+    def outputs():
+        return np.zeros(n), np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
+
+    one, three = outputs(), outputs()
+    hx._shear_kernel_range(0, n, *args, *one)
+    hx._shear_kernel_threads(3, *args, *three)
+    assert np.abs(one[1]).sum() > 0
+    for p, q in zip(one, three, strict=True):
+        np.testing.assert_array_equal(q, p)

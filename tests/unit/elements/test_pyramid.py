@@ -196,3 +196,25 @@ def test_keystone_hourglass_with_a_relocated_centre_is_only_resisted_at_second_o
         bonds = np.linalg.norm(x[0] - xc[0], axis=1) - np.sqrt(3) / 2
         assert np.abs(J - 1).max() < 5 * a**2  # 4 a^2 exactly at the widened face
         assert np.abs(bonds).max() < 2 * a**2
+
+
+def test_threaded_tension_kernel_writes_what_one_thread_writes():
+    # Given 50 stretched, distorted elements (some damaged, some failed), When the kernel runs
+    # on three element ranges at once, Then every output row equals one thread's exactly.
+    n = 50
+    X0 = distorted(n, seed=1)
+    V0p = py.reference_pyramid_volumes(X0, X0.mean(axis=1))
+    x = 1.05 * distorted(n, seed=2, amp=0.05)
+    rng = np.random.default_rng(4)
+    args = (x, x.mean(axis=1), V0p, np.full(n, KAPPA), rng.uniform(0, 0.5, n),
+            rng.random(n) > 0.2)
+
+    def outputs():
+        return np.zeros(n), np.zeros((n, 8, 3)), np.zeros((n, 3)), np.zeros((n, 6))
+
+    one, three = outputs(), outputs()
+    py._tension_kernel_range(0, n, *args, *one)
+    py._tension_kernel_threads(3, *args, *three)
+    assert np.abs(one[1]).sum() > 0
+    for p, q in zip(one, three, strict=True):
+        np.testing.assert_array_equal(q, p)

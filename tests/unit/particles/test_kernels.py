@@ -141,3 +141,39 @@ def test_viscous_work_at_the_kick_midpoint_is_the_kinetic_energy_the_kick_remove
     kernels.viscous_work(pi, pj, coef, v, 0.5 * (p0 + p1) / mass[:, None], power)
     assert power.sum() * dt == pytest.approx(lost.sum(), rel=1e-12)
     assert abs(diss.sum() * dt / lost.sum() - 1.0) > 0.01
+
+
+def test_threaded_pair_passes_agree_with_one_thread_to_round_off():
+    # Given a compressed, jittered block with random velocities, When the pair passes run in
+    # three per-thread sums (added afterwards) instead of one, Then density, forces,
+    # dissipation, heat, closing speed, damping and viscous work agree to round-off.
+    rng = np.random.default_rng(5)
+    b = bcc_block(4)
+    x = 0.85 * b["x"] + rng.normal(0, 0.003, b["x"].shape)
+    n = len(x)
+    v = rng.normal(0, 0.1, (n, 3))
+    _, (pi, pj, r0) = density(b, x)
+    args = (pi, pj, r0, x, b["rho0"], b["h"], b["nhat"], BETA)
+    one, three = (b["rho0"].copy(), np.zeros(n)), (b["rho0"].copy(), np.zeros(n))
+    kernels._density_range(0, len(pi), *args, *one)
+    kernels._density_threads(3, *args, *three)
+    for p, q in zip(one, three, strict=True):
+        np.testing.assert_allclose(q, p, rtol=1e-13, atol=1e-15)
+    a = rng.uniform(0.0, 1e-4, n)
+    common = (pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, a, np.full(n, 1e-3),
+              np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1, 1.0)
+
+    def outputs():
+        return (np.zeros((n, 3)), *(np.zeros(n) for _ in range(4)), np.zeros(len(pi)))
+
+    one, three = outputs(), outputs()
+    kernels._forces_range(0, len(pi), *common, *one)
+    kernels._forces_threads(3, *common, *three)
+    assert np.abs(one[0]).sum() > 0 and one[1].sum() > 0
+    for p, q in zip(one, three, strict=True):
+        np.testing.assert_allclose(q, p, rtol=1e-12, atol=1e-14 * np.abs(p).max())
+    w1, w3 = np.zeros(n), np.zeros(n)
+    vm = v + rng.normal(0, 0.01, v.shape)
+    kernels._work_range(0, len(pi), pi, pj, one[5], v, vm, w1)
+    kernels._work_threads(3, pi, pj, one[5], v, vm, w3)
+    np.testing.assert_allclose(w3, w1, rtol=1e-12, atol=1e-14 * np.abs(w1).max())
