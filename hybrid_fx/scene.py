@@ -59,6 +59,10 @@ class SceneError(ValueError):
 #: stability interval the step control knows (hybrid_fx.solvers.integrator).
 SCHEMES = ("kdk", "1fe", "2a", "3", "3bs", "4")
 
+#: Meshes of spheres and cylinders (resolution.curved_bodies): hybrid_fx.geometry.lattice
+#: or the block-structured ones of hybrid_fx.geometry.bodies.
+CURVED_BODIES = ("lattice", "blocks")
+
 #: Reference-density choices (numerics.density): the eq 4 kernel, or max(eq 4, rho0 / det F)
 #: with F the least-squares deformation gradient of the reference bonds (docs/method.md).
 DENSITY_MODELS = ("kernel", "deformation_gradient")
@@ -85,9 +89,9 @@ class Numerics:
             deformation gradient; exact under uniaxial strain, docs/method.md).
     """
 
-    cfl: float = 0.3
-    scheme: str = "2a"
-    viscous_safety: float = 0.9
+    cfl: float = 0.4
+    scheme: str = "kdk"
+    viscous_safety: float = 0.6
     viscosity_linear: float = 0.5
     viscosity_quadratic: float = 1.0
     conduction: float = 0.1
@@ -111,6 +115,10 @@ class Scene:
         numerics: Integrator settings.
         roles: Per body, "wall" (the last plate: the spacecraft wall), "layer" (the plates
             in front of it, front to back) or "projectile" (every other body).
+        curved_bodies: How spheres and cylinders are meshed: "lattice" (cubes of the cell
+            size cut from a lattice, a stepped surface; the default) or "blocks" (block-
+            structured, following the surface, cells of uneven size);
+            ``resolution.curved_bodies``.
     """
 
     file: str
@@ -122,6 +130,7 @@ class Scene:
     materials: dict[str, Material] = field(hash=False)
     numerics: Numerics = Numerics()
     roles: tuple[str, ...] = ()
+    curved_bodies: str = "lattice"
 
 
 _TOP_KEYS = {"scene", "output", "resolution", "numerics", "materials", "bodies", "shield",
@@ -402,10 +411,14 @@ def parse_scene(data: dict, file: str = "<scene>") -> Scene:
                 raise r.fail(f"{prefix}[{i}]", f"a body that does not overlap {prefix}[{j}] "
                              f"('{bodies[j].name}')", bodies[i].name)
     used = {b.material for b in bodies}
+    curved = data["resolution"].get("curved_bodies", "lattice")
+    if curved not in CURVED_BODIES:
+        raise r.fail("resolution.curved_bodies", f"one of {list(CURVED_BODIES)}", curved)
     return Scene(file=file, name=name, end_time=end_time, output_interval=interval,
                  cell_size=cell_size, bodies=tuple(bodies),
                  materials={k: v for k, v in materials.items() if k in used},
-                 numerics=_numerics(r, data.get("numerics")), roles=roles)
+                 numerics=_numerics(r, data.get("numerics")), roles=roles,
+                 curved_bodies=curved)
 
 
 def _bodies(r: _Reader, data: Any, materials: dict[str, Material]) -> list[Body]:
@@ -433,7 +446,9 @@ def _roles(bodies: list[Body]) -> tuple[str, ...]:
 
 def _cell_size(r: _Reader, data: Any, thinnest: float) -> float:
     """The target cell size [cm] from the [resolution] table and the thinnest wall [cm]."""
-    res = r.table(data, "resolution", {"cells_through_thinnest", "cell_size"}, set())
+    res = r.table(data, "resolution", {"cells_through_thinnest", "cell_size", "curved_bodies"},
+                  set())
+    res = {k: v for k, v in res.items() if k != "curved_bodies"}
     if len(res) != 1:
         raise r.fail("resolution", "exactly one of 'cells_through_thinnest' or 'cell_size'",
                      sorted(res))
@@ -472,10 +487,13 @@ def load_scene(path: str | Path, *, end_time: str | None = None,
     if cells_through_thinnest is not None and cell_size is not None:
         raise SceneError(str(path), "resolution", "one override, not both",
                          [cells_through_thinnest, cell_size])
+    res = data.get("resolution")
+    keep = ({"curved_bodies": res["curved_bodies"]}
+            if isinstance(res, dict) and "curved_bodies" in res else {})
     if cells_through_thinnest is not None:
-        data["resolution"] = {"cells_through_thinnest": cells_through_thinnest}
+        data["resolution"] = {"cells_through_thinnest": cells_through_thinnest, **keep}
     if cell_size is not None:
-        data["resolution"] = {"cell_size": cell_size}
+        data["resolution"] = {"cell_size": cell_size, **keep}
     if density is not None:
         num = data.setdefault("numerics", {})
         if isinstance(num, dict):

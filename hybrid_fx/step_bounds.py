@@ -2,9 +2,11 @@
 
 Three bounds, each measured on the state (docs/stability.md):
 
-* **wave** [us]: min over particles of l_i / (c_i + w_i), the compressed spacing
+* **wave** [us]: min over particles of l_i / (c_i + 2 w_i), the compressed spacing
   l_i = h_i (rho0_i / rho_i)^(1/3) over the sound speed (with the elements' shear stiffness)
-  plus the fastest approach of a neighbour. It is multiplied by the Courant number.
+  plus twice the fastest approach of a neighbour within the kernel reach
+  (:data:`hybrid_fx.particles.kernels.CLOSING_WEIGHT`). It is multiplied by the Courant
+  number.
 * **rate** [us]: 1 / lambda_max of the explicit viscosity (eq 27). The viscous forces are
   f_i = -sum_j k_ij (v_i - v_j), a weighted graph Laplacian; by Gershgorin its largest rate is
   at most 2 max_i sum_j k_ij / m_i, so ``rate`` = 1 / (2 max_i sum_j k_ij / m_i). A scheme is

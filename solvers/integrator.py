@@ -49,7 +49,7 @@ class Integrator:
     """
 
     def __init__(self, comm: MPI.Comm, model: ParticleModel, y0: npt.NDArray[np.float64], *,
-                 scheme: str, cfl: float, viscous_safety: float = 0.9,
+                 scheme: str, cfl: float, viscous_safety: float,
                  petsc_options: dict[str, str] | None = None):
         from dolfinx.la.petsc import create_vector
         from petsc4py import PETSc

@@ -9,10 +9,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 from mpi4py import MPI
 
 from hybrid_fx import checkpoint, output
+from hybrid_fx.diagnostics import cell_sizes_by_body
 from hybrid_fx.model import Dissipation, NumericalBlowUp, ParticleModel
 from hybrid_fx.particles.lattice import build_particles
 from hybrid_fx.scene import Scene
@@ -191,6 +193,11 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     log.info("scene %s: %d particles on %d rank(s), %d material(s)", scene.name, n_global,
              comm.size, len(sim.material_names))
     log.info("active terms: %s", "; ".join(sim.active_terms()))
+    sizes = cell_sizes_by_body(comm, model.particles, [b.name for b in scene.bodies])
+    smallest = min(sizes, key=lambda name: sizes[name]["min"])
+    log.info("cell sizes (4 h_p / sqrt 3, median and smallest): %s; the smallest, %.4g cm, "
+             "in %s", ", ".join(f"{k} {v['median']:.4g}/{v['min']:.4g} cm"
+                                for k, v in sizes.items()), sizes[smallest]["min"], smallest)
     log.info("time integration: %s, CFL %.3g, viscous safety %.3g, to %.4g us",
              "PETSc TS kick-drift-kick (TSPYTHON)" if integ.scheme == "kdk"
              else f"PETSc TS RK '{integ.scheme}'", integ.cfl, integ.viscous_safety,
@@ -268,7 +275,8 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
         if series.last_time < integ.time:
             write_frame(y, next_frame)
     end = _totals(sim, y) if finished else start
-    summary = _summary(sim, start, end, n_global=n_global, solve_s=before["solve_s"] + solve_s,
+    summary = _summary(sim, start, end, n_global=n_global, cells=sizes,
+                       solve_s=before["solve_s"] + solve_s,
                        wall_s=before["wall_s"] + time.perf_counter() - wall0, status=status,
                        diagnosis=diagnosis)
     summary["legs"] = before["legs"] + 1
@@ -331,7 +339,8 @@ def _restore(sim: Simulation, ckpt: checkpoint.Checkpoint) -> dict[str, Any]:
             "legs": int(sc["legs"])}
 
 
-def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int, solve_s: float,
+def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int,
+             cells: dict[str, dict[str, float]], solve_s: float,
              wall_s: float, status: str, diagnosis: str | None) -> dict[str, Any]:
     from hybrid_fx.shapes import analytic_volume
 
@@ -344,7 +353,9 @@ def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int, solve_s:
         "diagnosis": diagnosis,
         "scene": sim.scene.name,
         "particles": n_global,
+        "cell_sizes_cm": cells,
         "ranks": comm.size,
+        "threads_per_rank": numba.get_num_threads(),
         "steps": steps,
         "sim_time_us": integ.time,
         "wall_s": wall_s,

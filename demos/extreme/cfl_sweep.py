@@ -1,4 +1,4 @@
-"""CFL sweep: the largest stable Courant number of PETSc RK schemes on a stiff impact.
+"""CFL sweep: the largest stable Courant number of the time schemes on a stiff impact.
 
 For each scheme and each Courant number the scene is run to a short end time through
 :func:`hybrid_fx.solvers.run.run`, exactly as ``hybrid-fx run`` would, and the sweep records
@@ -70,14 +70,19 @@ def scene_with_gap(path: Path, end_time: str, gap: str | None) -> Scene:
     return parse_scene(data, str(path))
 
 
-def with_numerics(scene: Scene, *, scheme: str, cfl: float, max_steps: int) -> Scene:
-    """The scene with another scheme, Courant number [-] and step cap, one frame at the end.
+def with_numerics(scene: Scene, *, scheme: str, cfl: float, max_steps: int,
+                  viscous_safety: float | None = None) -> Scene:
+    """The scene with another scheme, Courant number [-], viscous safety [-] and step cap.
+
+    One frame at the end.
 
     ``dataclasses.replace`` skips the scene file's validation, which is what lets a sweep
     go past cfl = 1; the output interval is set to the end time so that the run writes only
     its first and last frames (the sweep measures the integrator, not the output).
     """
-    numerics = dataclasses.replace(scene.numerics, scheme=scheme, cfl=cfl, max_steps=max_steps)
+    numerics = dataclasses.replace(scene.numerics, scheme=scheme, cfl=cfl, max_steps=max_steps,
+                                   viscous_safety=(scene.numerics.viscous_safety
+                                                   if viscous_safety is None else viscous_safety))
     return dataclasses.replace(scene, numerics=numerics, output_interval=scene.end_time)
 
 
@@ -144,14 +149,16 @@ def sweep_row(comm: MPI.Comm, scene: Scene, folder: Path, *, gap: str | None, to
     """One run of the sweep as a table row (printed as it finishes, on rank 0)."""
     s = one_run(comm, scene, folder)
     err = s["energy_rel_error"] if s["status"] == "completed" else math.nan
-    row = {"scheme": scene.numerics.scheme, "cfl": scene.numerics.cfl, "gap": gap,
+    row = {"scheme": scene.numerics.scheme, "cfl": scene.numerics.cfl,
+           "viscous_safety": scene.numerics.viscous_safety, "gap": gap,
            "status": s["status"], "diagnosis": s["diagnosis"], "energy_rel_error": err,
            "steps": s["steps"], "sim_time_us": s["sim_time_us"],
            "rhs_evaluations": s["rhs_evaluations"], "wall_s": s["sweep_wall_s"],
            "particles": s["particles"]}
     row["stable"] = s["status"] == "completed" and err <= tol
     if comm.rank == 0:
-        print(f"  {row['scheme']:>4s} cfl {row['cfl']:<5g} {gap or '':>9s} {s['status']:<10s} "
+        print(f"  {row['scheme']:>4s} cfl {row['cfl']:<5g} safety {row['viscous_safety']:<4g} "
+              f"{gap or '':>9s} {s['status']:<10s} "
               f"dE/E {err:9.3e}  {s['steps']:6d} steps  {row['wall_s']:6.1f} s"
               + (f"  [{s['diagnosis']}]" if s["diagnosis"] else ""), flush=True)
     return row
@@ -164,8 +171,13 @@ def main() -> None:
     ap.add_argument("--end-time", default="0.3 us",
                     help="simulated time, with a unit (default 0.3 us: past first contact "
                     "at 0.1 us and the bumper's shock)")
-    ap.add_argument("--schemes", nargs="+", default=["2a", "3bs", "4"],
-                    help="PETSc TS RK types (-ts_rk_type)")
+    ap.add_argument("--schemes", nargs="+", default=["kdk", "2a", "4"],
+                    help="kdk (kick-drift-kick) and/or PETSc TS RK types (-ts_rk_type)")
+    ap.add_argument("--viscous-safety", nargs="+", type=float, default=None,
+                    help="viscous safety factors [-] to sweep with each CFL (default: the "
+                    "scene's)")
+    ap.add_argument("--plot", type=Path, default=None,
+                    help="draw energy error against CFL (one line per scheme and safety)")
     ap.add_argument("--cfl", nargs="+", type=float, default=DEFAULT_CFL,
                     help="Courant numbers [-], swept in increasing order")
     ap.add_argument("--energy-tol", type=float, default=0.01,
@@ -196,14 +208,17 @@ def main() -> None:
     rows: list[dict[str, Any]] = []
     try:
         for scheme in args.schemes:
-            for cfl in sorted(args.cfl):
-                for k, gap in enumerate(gaps):
-                    scene = with_numerics(bases[gap], scheme=scheme, cfl=cfl,
-                                          max_steps=args.max_steps)
-                    rows.append(sweep_row(comm, scene, root / f"{scheme}_{cfl:g}_{k}",
-                                          gap=gap, tol=args.energy_tol))
-                if args.stop_at_failure and not all(r["stable"] for r in rows[-len(gaps):]):
-                    break
+            for safety in args.viscous_safety or [None]:
+                for cfl in sorted(args.cfl):
+                    for k, gap in enumerate(gaps):
+                        scene = with_numerics(bases[gap], scheme=scheme, cfl=cfl,
+                                              max_steps=args.max_steps, viscous_safety=safety)
+                        rows.append(sweep_row(comm, scene,
+                                              root / f"{scheme}_{cfl:g}_{safety}_{k}",
+                                              gap=gap, tol=args.energy_tol))
+                    if (args.stop_at_failure
+                            and not all(r["stable"] for r in rows[-len(gaps):])):
+                        break
     finally:
         comm.Barrier()
         if comm.rank == 0:
@@ -221,20 +236,23 @@ def report(args: argparse.Namespace, scene: Scene, rows: list[dict[str, Any]]) -
           f"{MPI.COMM_WORLD.size} rank(s), {platform.node()}, "
           f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC\n")
     gap_col = args.gaps is not None
-    print("| scheme | CFL |" + (" gap |" if gap_col else "")
+    print("| scheme | CFL | viscous safety |" + (" gap |" if gap_col else "")
           + " status | energy error | steps | RHS evals | wall (s) | diagnosis |")
-    print("|---|---|" + ("---|" if gap_col else "") + "---|---|---|---|---|---|")
+    print("|---|---|---|" + ("---|" if gap_col else "") + "---|---|---|---|---|---|")
     for r in rows:
         err = "–" if math.isnan(r["energy_rel_error"]) else f"{r['energy_rel_error']:.2e}"
         flag = "" if r["stable"] else " (not stable)"
-        print(f"| {r['scheme']} | {r['cfl']:g} |" + (f" {r['gap']} |" if gap_col else "")
+        print(f"| {r['scheme']} | {r['cfl']:g} | {r['viscous_safety']:g} |"
+              + (f" {r['gap']} |" if gap_col else "")
               + f" {r['status']}{flag} | {err} | {r['steps']} | {r['rhs_evaluations']} | "
               f"{r['wall_s']:.1f} | {r['diagnosis'] or ''} |")
     print()
-    for scheme in args.schemes:
-        best = largest_stable([r for r in rows if r["scheme"] == scheme])
-        line = f"{scheme}: largest stable CFL {best if best is not None else 'none swept'}"
-        if scheme == default.scheme:
+    for scheme, safety in sorted({(r["scheme"], r["viscous_safety"]) for r in rows}):
+        best = largest_stable([r for r in rows
+                               if r["scheme"] == scheme and r["viscous_safety"] == safety])
+        line = (f"{scheme} (viscous safety {safety:g}): largest stable CFL "
+                f"{best if best is not None else 'none swept'}")
+        if scheme == default.scheme and safety == default.viscous_safety:
             inside = best is not None and best >= default.cfl
             margin = (f"{best / default.cfl:.2f}x the default cfl {default.cfl:g}" if inside
                       else f"the default cfl {default.cfl:g} is NOT inside the stable range")
@@ -242,6 +260,40 @@ def report(args: argparse.Namespace, scene: Scene, rows: list[dict[str, Any]]) -
         print(line)
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1))
+    if args.plot is not None:
+        plot(args.plot, scene, rows, tol=args.energy_tol)
+
+
+def plot(path: Path, scene: Scene, rows: list[dict[str, Any]], *, tol: float) -> None:
+    """Energy error against CFL, one line per (scheme, viscous safety); unstable runs as x."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for scheme, safety in sorted({(r["scheme"], r["viscous_safety"]) for r in rows}):
+        mine = sorted((r for r in rows
+                       if r["scheme"] == scheme and r["viscous_safety"] == safety),
+                      key=lambda r: r["cfl"])
+        ok = [r for r in mine if r["status"] == "completed"]
+        line, = ax.semilogy([r["cfl"] for r in ok], [max(r["energy_rel_error"], 1e-7)
+                                                    for r in ok], "o-",
+                            label=f"{scheme}, viscous safety {safety:g}")
+        bad = [r for r in mine if r["status"] != "completed"]
+        if bad:
+            ax.semilogy([r["cfl"] for r in bad], [0.5] * len(bad), "x", ms=9,
+                        color=line.get_color())
+    ax.axhline(tol, color="0.5", ls="--", lw=0.8)
+    ax.text(ax.get_xlim()[0], tol * 1.15, f" stable: |dE|/E0 <= {tol:g}", color="0.4",
+            fontsize=8)
+    ax.set_xlabel("CFL number on the wave bound [-]")
+    ax.set_ylabel("relative energy error at the end [-]")
+    ax.set_title(f"{scene.name}, to {scene.end_time:g} us (x: diverged)", fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

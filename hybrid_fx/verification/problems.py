@@ -39,14 +39,12 @@ def _result(cell: float, particles: int, wall: float, errors: dict[str, float],
             **extra}
 
 
-def _sim(comm: MPI.Comm, doc: dict, scheme: str | None, cfl: float | None,
-         density: str | None = None):
+def _sim(comm: MPI.Comm, doc: dict, **numerics: Any):
+    """The scene's simulation with these numerics fields (None: the scene's own)."""
     from hybrid_fx.solvers.run import set_up
 
     num = doc.setdefault("numerics", {})
-    for key, value in (("scheme", scheme), ("cfl", cfl), ("density", density)):
-        if value is not None:
-            num[key] = value
+    num.update({k: v for k, v in numerics.items() if v is not None})
     return set_up(comm, parse_scene(doc))
 
 
@@ -68,7 +66,8 @@ def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
 
 def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
                  scheme: str | None = None, cfl: float | None = None,
-                 density: str | None = None) -> dict[str, Any]:
+                 viscous_safety: float | None = None, density: str | None = None
+                 ) -> dict[str, Any]:
     """Front speed and stress jump of an elastic wave; ``geometry`` "uniaxial" or "bar".
 
     Uniaxial: a 1.6 cm wide, 1.2 cm thick plate, planes 1.5 and 4.5 mm below the step, a
@@ -90,7 +89,8 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
            "numerics": {"viscosity_linear": 0.0},
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": thickness,
                        "size": [size, size], "center": [0, 0, 0]}]}
-    sim = _sim(comm, doc, scheme, cfl, density)
+    sim = _sim(comm, doc, scheme=scheme, cfl=cfl, viscous_safety=viscous_safety,
+               density=density)
     integ, ps = sim.integrator, sim.model.particles
     y = integ.state()
     upper = ps.x[:, 2] > 0.0
@@ -144,7 +144,7 @@ def uniform_compression(comm: MPI.Comm, cell_size: float, *, stretch: float = 0.
            "numerics": {"viscosity_linear": 0.0, "viscosity_quadratic": 0.0},
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": 0.6,
                        "size": [0.6, 0.6], "center": [0, 0, 0]}]}
-    sim = _sim(comm, doc, None, None, density)
+    sim = _sim(comm, doc, density=density)
     model, integ = sim.model, sim.integrator
     y0 = integ.state()
     # Specific entropy of the initial state (uniform): s = c_v ln X [Mbar cm3/(g kK)].
@@ -178,7 +178,8 @@ def uniform_compression(comm: MPI.Comm, cell_size: float, *, stretch: float = 0.
 
 def closed_system(comm: MPI.Comm, cell_size: float, *, duration: float = 1.0,
                   scheme: str | None = None, cfl: float | None = None,
-                  density: str | None = None) -> dict[str, Any]:
+                  viscous_safety: float | None = None, density: str | None = None
+                  ) -> dict[str, Any]:
     """Two 4 mm aluminium blocks, one moving onto the other at 2 km/s, for ``duration`` [us].
 
     A closed system: total energy (kinetic + stored, dissipation in entropy) and momentum
@@ -196,7 +197,8 @@ def closed_system(comm: MPI.Comm, cell_size: float, *, duration: float = 1.0,
                {"type": "plate", "name": "flyer", "material": "aluminium", "thickness": 0.4,
                 "size": [0.6, 0.6], "center": [0, 0, 0.4 + gap],
                 "velocity": {"speed": "2 km/s", "direction": [0, 0, -1]}}]}
-    sim = _sim(comm, doc, scheme, cfl, density)
+    sim = _sim(comm, doc, scheme=scheme, cfl=cfl, viscous_safety=viscous_safety,
+               density=density)
     model, integ = sim.model, sim.integrator
     y = integ.state()
     integ.evaluate()
@@ -235,7 +237,7 @@ def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 
     doc = {"scene": {"end_time": end_time}, "resolution": {"cell_size": cell_size},
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": 0.6,
                        "size": [width, width], "center": [0, 0, 0]}]}
-    sim = _sim(comm, doc, None, None)
+    sim = _sim(comm, doc)
     integ, ps, terms = sim.integrator, sim.model.particles, sim.model.elements
     y = integ.state()
     flyer = ps.x[:, 2] > 0.1

@@ -30,9 +30,20 @@ DENSITIES: tuple[Variant, ...] = (("kernel", {"density": "kernel"}),
                                   ("deformation_gradient", {"density": "deformation_gradient"}))
 
 
+#: The step control the RK schemes ran with before kick-drift-kick became the default: CFL
+#: 0.3 on c (1 + c_l) + (1 + c_q) w is about 0.2 on c + 2 w, and 0.3 of 1/sum k/m is
+#: viscous safety 0.3 of RK 2a's interval (hybrid_fx.step_bounds).
+RK_STEPS = {"cfl": 0.2, "viscous_safety": 0.3}
+
+
 def schemes(*names: str, density: str = "kernel") -> tuple[Variant, ...]:
-    """Runge-Kutta schemes (``-ts_rk_type``) as variants, labelled by the scheme's name."""
-    return tuple((name, {"scheme": name, "density": density}) for name in names)
+    """Time schemes as variants, labelled by name.
+
+    "kdk" runs with the default step control, RK types (``-ts_rk_type``) with the one they
+    ran with before (:data:`RK_STEPS`).
+    """
+    return tuple((name, {"scheme": name, "density": density,
+                         **({} if name == "kdk" else RK_STEPS)}) for name in names)
 
 
 @dataclass(frozen=True)
@@ -61,7 +72,7 @@ def quick_set() -> list[Study]:
         Study("compression", "Uniform compression and release", problems.uniform_compression,
               (0.1, 0.07), variants=DENSITIES),
         Study("closed_system", "Closed system, 2 km/s collision, 1 us", problems.closed_system,
-              (0.1, 0.07), variants=schemes("2a", "4")),
+              (0.1, 0.07), variants=schemes("kdk", "2a", "4")),
     ]
 
 
@@ -82,9 +93,9 @@ def full_set() -> list[Study]:
               (0.1, 0.07, 0.05, 0.035), variants=DENSITIES),
         Study("closed_system", "Closed system, 2 km/s collision, 1 us", problems.closed_system,
               (0.1, 0.08, 0.07, 0.06),
-              variants=(*schemes("2a", "3bs", "4"),
-                        ("2a, deformation_gradient",
-                         {"scheme": "2a", "density": "deformation_gradient"}))),
+              variants=(*schemes("kdk", "2a", "3bs", "4"),
+                        ("kdk, deformation_gradient",
+                         {"scheme": "kdk", "density": "deformation_gradient"}))),
     ]
 
 

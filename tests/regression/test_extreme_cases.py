@@ -8,7 +8,6 @@ demos/extreme/cfl_sweep.py) and checks what the run leaves behind. Serial and un
 ``mpirun -n 2``.
 """
 
-import dataclasses
 import json
 import math
 import re
@@ -69,25 +68,40 @@ def test_extreme_scene_completes_with_bounded_energy_error(shared_tmp, name):
     assert frames >= 2 and not bad, f"non-finite values in {bad}"
 
 
-# The blow-up's inf/inf in the entropy rate (model.py) warns before the finite check raises.
+# The injected NaN warns in the entropy rate before the finite check raises.
 @pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
-def test_divergence_stops_with_a_diagnosis_and_keeps_the_good_frames(shared_tmp):
-    # Given the 70 km/s scene with RK 2a at CFL 3 (beyond the scene files' limit of 1, set
-    # here directly: with the skin travel bound, RK4 at CFL 1, which used to overflow the
-    # entropy variable within 4 steps, now completes with a 0.6% energy error, and RK4 at
-    # CFL 3 with 2.7%; 2a at CFL 3 still diverges, at t = 0.0426 us),
-    # When it runs, Then it stops with status "diverged", a diagnosis naming a particle and a
-    # time, and particles.h5 keeps the first frame with nothing non-finite in it.
+def test_divergence_stops_with_a_diagnosis_and_keeps_the_good_frames(shared_tmp, monkeypatch):
+    # No setting of the step control we tried makes the state non-finite any more (RK 2a,
+    # 1fe and kick-drift-kick at CFL up to 20 on the 70 km/s scene end "completed" with
+    # large energy errors, which the energy alarm of the next test catches), so the fault is
+    # injected: Given the 70 km/s scene, When one particle's momentum turns NaN after step
+    # 30, Then the run stops with status "diverged", a diagnosis naming the particle and the
+    # time, and particles.h5 keeps the frames before it with nothing non-finite in them.
+    from hybrid_fx.model import ParticleModel
+
     comm = MPI.COMM_WORLD
     data = tomllib.loads((EXTREME / "meteoroid_70kms.toml").read_text())
-    data["numerics"] = {"scheme": "2a"}
     data["scene"]["end_time"] = "0.1 us"
+    data["output"] = {"interval": "0.005 us"}
     scene = parse_scene(data, "meteoroid_70kms.toml")
-    scene = dataclasses.replace(scene, numerics=dataclasses.replace(scene.numerics, cfl=3.0))
+    after_step = ParticleModel.after_step
+    calls = {"n": 0}
+
+    def faulty(self, y, dt, t=np.nan, **kw):
+        out = after_step(self, y, dt, t, **kw)
+        calls["n"] += 1
+        if calls["n"] == 30 and comm.rank == 0:
+            out = (y if out is None else out).copy()
+            out[0, 3] = np.nan
+        return out
+
+    monkeypatch.setattr(ParticleModel, "after_step", faulty)
     out = shared_tmp / "diverged"
     with pytest.raises(NumericalBlowUp) as err:
         run(comm, scene, out, progress=False)
-    assert re.search(r"particle \d+ at t = [0-9.e+-]+ us", str(err.value)), str(err.value)
+    # (kick-drift-kick has drifted the NaN into the position by the time it is checked)
+    assert re.search(r"non-finite [a-z ]*momentum of particle \d+ at t = [0-9.e+-]+ us",
+                     str(err.value)), str(err.value)
     if comm.rank != 0:
         return
     summary = json.loads((out / "summary.json").read_text())
@@ -95,7 +109,7 @@ def test_divergence_stops_with_a_diagnosis_and_keeps_the_good_frames(shared_tmp)
     assert summary["diagnosis"] == str(err.value)
     assert 0.0 < summary["sim_time_us"] < 0.1
     frames, bad = _frames_finite(out / "particles.h5")
-    assert frames >= 1 and not bad, f"non-finite values in {bad}"
+    assert frames >= 2 and not bad, f"non-finite values in {bad}"
 
 
 def test_energy_alarm_stops_a_run_that_drifts_without_a_nan(shared_tmp):

@@ -9,7 +9,6 @@ import json
 import pytest
 from mpi4py import MPI
 
-from hybrid_fx.verification.convergence import observed_order
 from hybrid_fx.verification.report import verify
 
 
@@ -58,12 +57,16 @@ def test_deformation_gradient_density_removes_the_kernels_uniaxial_error(report)
 def test_elastic_wave_speed_and_stress_jump_converge(report):
     _, results = report
     coarse, fine = _samples(results, "elastic_uniaxial")
-    # measured: speed +4.9% at 0.7 mm, +0.3% at 0.5 mm; stress jump -3.8%, +0.5%
-    assert abs(fine["errors"]["speed"]) < 0.02
+    # Where the ringing front crosses a quarter of the jump moves with the step: at 0.5 mm
+    # the speed error was +0.3% with RK 2a at CFL 0.3 and -2.9% at CFL 0.15 (code before the
+    # kick-drift-kick default), -2.9%, -1.4% and -2.4% with kick-drift-kick at CFL 0.5, 0.3
+    # and 0.15. So the bound is that band, not the one step's luck, and two such points
+    # give no order. Measured now: speed +2.2% at 0.7 mm, -2.9% at 0.5 mm; stress jump -6.3%,
+    # +1.2%.
+    assert abs(coarse["errors"]["speed"]) < 0.035
+    assert abs(fine["errors"]["speed"]) < 0.035
     assert abs(fine["errors"]["stress_jump"]) < 0.03
-    order = observed_order([coarse["cell_size"], fine["cell_size"]],
-                           [coarse["errors"]["speed"], fine["errors"]["speed"]])
-    assert order > 1.0  # measured 8.3 (two points; the floor allows for their noise)
+    assert abs(fine["errors"]["stress_jump"]) < abs(coarse["errors"]["stress_jump"])
 
 
 def test_uniform_compression_reads_the_eos_exactly(report):
@@ -75,12 +78,19 @@ def test_uniform_compression_reads_the_eos_exactly(report):
         assert max(abs(v) for v in s["errors"].values()) < 1e-11
 
 
-def test_closed_system_keeps_momentum_and_rk4_beats_rk2_on_energy(report):
+def test_closed_system_keeps_momentum_and_kdk_beats_rk2_on_energy_and_cost(report):
     _, results = report
     for s in _samples(results, "closed_system"):
         assert abs(s["errors"]["momentum"]) < 1e-12  # measured 7e-15
-    rk2 = [abs(s["errors"]["energy"]) for s in _samples(results, "closed_system", "2a")]
-    rk4 = [abs(s["errors"]["energy"]) for s in _samples(results, "closed_system", "4")]
-    assert max(rk2) < 1e-2  # measured 5.5e-3, 6.3e-3
-    assert max(rk4) < 2.5e-3  # measured 1.2e-3, 1.1e-3
-    assert all(b < a / 3 for a, b in zip(rk2, rk4, strict=True))  # measured 4.7x, 5.7x
+    kdk = _samples(results, "closed_system", "kdk")
+    rk2 = _samples(results, "closed_system", "2a")
+    rk4 = _samples(results, "closed_system", "4")
+    # measured (h = 0.1, 0.07 cm): kdk 2.8e-3, 3.8e-3 in 212, 330 steps of one evaluation;
+    # RK 2a at its former step control 5.6e-3, 6.3e-3 in 248, 361 steps of two; RK 4 1.2e-3,
+    # 1.1e-3 in 216, 364 steps of four
+    assert max(abs(s["errors"]["energy"]) for s in rk2) < 1e-2
+    assert max(abs(s["errors"]["energy"]) for s in rk4) < 2.5e-3
+    for k, r2, r4 in zip(kdk, rk2, rk4, strict=True):
+        assert abs(k["errors"]["energy"]) < abs(r2["errors"]["energy"])
+        assert k["steps"] < 1.2 * r2["steps"]  # so under 0.6 of its evaluations
+        assert abs(r4["errors"]["energy"]) < abs(r2["errors"]["energy"]) / 3

@@ -149,12 +149,24 @@ def test_a_blow_up_names_the_first_non_finite_derived_field_before_it():
         model.rates(0.1, y)
 
 
-def test_petsc_options_choose_the_runge_kutta_scheme():
+def test_petsc_options_choose_the_scheme():
+    # Given the default scene (kick-drift-kick, a TS of type python), When --petsc asks for
+    # RK 3bs, Then the TS is PETSc's RK with that type and its first step takes the bounds
+    # evaluation and its four stages (Bogacki-Shampine); kick-drift-kick takes the opening
+    # rates, then one evaluation per step.
     comm = MPI.COMM_WORLD
-    sim = set_up(comm, parse_scene(plate_scene()), petsc_options={"ts_rk_type": "3bs"})
-    assert sim.integrator.scheme == "3bs"
+    sim = set_up(comm, parse_scene(plate_scene()), petsc_options={"ts_type": "rk",
+                                                                   "ts_rk_type": "3bs"})
+    assert sim.integrator.scheme == "3bs" and sim.integrator.ts.getType() == "rk"
+    before = sim.model.evaluations
     sim.integrator.step()
-    assert sim.integrator.steps == 1
+    assert sim.integrator.steps == 1 and sim.model.evaluations - before == 1 + 4
+    kdk = set_up(comm, parse_scene(plate_scene()))
+    assert kdk.integrator.scheme == "kdk" and kdk.integrator.ts.getType() == "python"
+    before = kdk.model.evaluations
+    for _ in range(3):
+        kdk.integrator.step()
+    assert kdk.model.evaluations - before == 1 + 3  # the opening rates, then one per step
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")

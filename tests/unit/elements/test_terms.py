@@ -37,13 +37,18 @@ def test_energy_kept_to_1e_3_through_plastic_flow_and_failure():
     assert abs(e1 - e0) / e0 < 1e-3
 
 
-def spall_run(speed):
+def thin_flyer_scene(speed):
+    """A 2 mm flyer on the 4 mm plate: the releases meet inside the plate (a spall plane)."""
     doc = plate_scene()
     flyer = doc["bodies"][1]
     flyer["thickness"] = 0.2
     flyer["center"] = [0, 0, 0.2 + 0.095 + 0.1]  # 0.095 cm gap: just beyond the kernel reach
     flyer["velocity"]["speed"] = speed
-    sim = set_up(MPI.COMM_WORLD, parse_scene(doc))
+    return doc
+
+
+def spall_run(speed):
+    sim = set_up(MPI.COMM_WORLD, parse_scene(thin_flyer_scene(speed)))
     v = float(sim.scene.bodies[1].velocity.speed)
     sim.integrator.run_until(0.095 / v + 1.5)
     p_max = MPI.COMM_WORLD.allreduce(sim.model.elements.max_tension, op=MPI.MAX)
@@ -80,16 +85,17 @@ def test_failed_elements_release_their_energy_to_entropy():
 
 @pytest.mark.parametrize("law", ["steps", "rate", "limit"])
 def test_each_material_uses_its_own_damage_law_and_only_that_one_is_evaluated(law):
+    # (Equal plates would not do: their releases meet at the contact, which has no strength,
+    # so the elements' tension there is a numerical accident; a thin flyer spalls the plate.)
     comm = MPI.COMM_WORLD
-    doc = plate_scene()
+    doc = thin_flyer_scene("1 km/s")
     doc["materials"] = {"al": {"base": "aluminium", "damage_law": law, "damage_steps": 5}}
     for body in doc["bodies"]:
         body["material"] = "al"
-    doc["bodies"][1]["velocity"]["speed"] = "1 km/s"
     sim = set_up(comm, parse_scene(doc))
     assert {x.value for x in sim.model.elements.laws} == {law}
     assert any(f"normal damage: {law}" in t for t in sim.active_terms())
-    sim.integrator.run_until(0.12 / 0.1 + 1.5)  # gap 1.2 mm closes at 1 km/s, then release
+    sim.integrator.run_until(0.095 / 0.1 + 1.5)  # the gap closes at 1 km/s, then release
     state = sim.model.elements.state
     assert np.all((state.D >= 0) & (state.D <= 1))
     # 1 km/s passes the spall stress under every law: elements are damaged or failed (dropped)
