@@ -1,9 +1,16 @@
-"""``hybrid-fx bench``: throughput of the particle terms on a compressed BCC lattice.
+"""``hybrid-fx bench``: throughput on a compressed lattice, and the time to solution of a shot.
 
-Each rank count runs in its own ``mpirun`` job (a worker), so that 1 and 2 ranks are measured
-the same way in one call. The lattice is a cube of hex cells (one corner particle per vertex,
-one centre particle per cell) uniformly compressed by 7% and released, so that every pair
-kernel, the EOS, the viscosity and the neighbour rebuilds are all exercised.
+Each (ranks, threads) combination runs in its own ``mpirun`` job (a worker), so that they are
+all measured the same way in one call. The lattice is a cube of hex cells (one corner
+particle per vertex, one centre particle per cell) uniformly compressed by 7% and released,
+so that every pair kernel, the EOS, the viscosity and the neighbour rebuilds are exercised;
+it steps with the default numerics (:class:`hybrid_fx.scene.Numerics`).
+
+The shot is Piekutowski's debris-cloud experiment (a 9.53 mm aluminium sphere at 6.7 km/s on
+a 2.0 mm aluminium plate, here 30 x 30 mm), run with ``hybrid-fx run`` to its end time: the
+time to solution of a real impact, which the lattice cannot show (step bounds, contact,
+failure, neighbour rebuilds of a spreading debris cloud). ``benchmarks/side_by_side.py``
+runs the same shot in LAMMPS beside it.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 COMPRESSION = 0.93
 
@@ -28,6 +36,43 @@ def _cells_for(particles: int) -> int:
     return n
 
 
+#: The shot's scene (scene-file form); the cell size and end time are set per run.
+SHOT: dict[str, Any] = {
+    "scene": {"name": "piekutowski", "end_time": "8 us"},
+    "output": {"interval": "1 us"},
+    "resolution": {"cell_size": "0.5 mm"},
+    "bodies": [
+        {"name": "plate", "type": "plate", "material": "aluminium", "thickness": "2.0 mm",
+         "size": ["30 mm", "30 mm"], "center": [0, 0, 0], "normal": [0, 0, 1]},
+        # 0.25 mm between sphere and plate: beyond the contact kernel's reach at t = 0.
+        {"name": "projectile", "type": "sphere", "material": "aluminium",
+         "diameter": "9.53 mm", "center": [0, 0, "6.015 mm"],
+         "velocity": {"speed": "6.7 km/s", "direction": [0, 0, -1]}},
+    ],
+}
+
+
+def shot_scene_file(folder: Path, *, cell_size: str, end_time: str) -> Path:
+    """Write the shot's scene file (TOML) into folder and return its path."""
+    lines = ['[scene]', 'name = "piekutowski"', f'end_time = "{end_time}"',
+             '[output]', 'interval = "1 us"', '[resolution]', f'cell_size = "{cell_size}"']
+    for body in SHOT["bodies"]:
+        lines.append("[[bodies]]")
+        for key, value in body.items():
+            lines.append(f"{key} = {_toml(value)}")
+    path = folder / "piekutowski.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _toml(value: object) -> str:
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + " }"
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return json.dumps(value)
+
+
 def worker(*, particles: int, steps: int, strength: bool = True) -> int:
     """Run the timed steps on this MPI job and print one JSON line on rank 0; collective.
 
@@ -35,12 +80,14 @@ def worker(*, particles: int, steps: int, strength: bool = True) -> int:
     full hybrid model (hex shear, pyramid tension, plasticity and damage on every cell).
     """
     import dolfinx.mesh
+    import numba
     import numpy as np
     from mpi4py import MPI
 
     from hybrid_fx.materials import ALUMINIUM
     from hybrid_fx.model import Dissipation, ParticleModel
     from hybrid_fx.particles.lattice import build_particles
+    from hybrid_fx.scene import Numerics
     from hybrid_fx.solvers.integrator import Integrator
 
     comm = MPI.COMM_WORLD
@@ -52,16 +99,19 @@ def worker(*, particles: int, steps: int, strength: bool = True) -> int:
     nc = mesh.topology.index_map(3).size_local
     ps = build_particles(comm, mesh, np.zeros(nc, np.int32),
                          body_material=np.zeros(1, np.int32), material_density=np.array([2.7]))
-    model = ParticleModel(comm, ps, [ALUMINIUM], dissipation=Dissipation(0.5, 1.0, 0.1),
-                          strength=strength)
+    num = Numerics()
+    model = ParticleModel(comm, ps, [ALUMINIUM], strength=strength,
+                          dissipation=Dissipation(num.viscosity_linear, num.viscosity_quadratic,
+                                                  num.conduction))
     y0 = model.initial_state(np.zeros((ps.size_local, 3)))
     y0[:, :3] *= COMPRESSION
-    integ = Integrator(comm, model, y0, scheme="2a", cfl=0.3)
+    integ = Integrator(comm, model, y0, scheme=num.scheme, cfl=num.cfl,
+                       viscous_safety=num.viscous_safety)
     for _ in range(3):  # compile and first neighbour build, not timed
         integ.step()
     comm.Barrier()
     t0 = time.perf_counter()
-    rebuilds0 = model.rebuilds
+    rebuilds0, evaluations0 = model.rebuilds, model.evaluations
     for _ in range(steps):
         integ.step()
     comm.Barrier()
@@ -72,10 +122,12 @@ def worker(*, particles: int, steps: int, strength: bool = True) -> int:
     halo = comm.allreduce(model.max_halo, op=MPI.MAX)
     if comm.rank == 0:
         print(json.dumps({
-            "model": "hybrid" if strength else "particles",
-            "ranks": comm.size, "particles": total, "steps": steps, "wall_s": wall,
+            "model": "hybrid" if strength else "particles", "scheme": num.scheme,
+            "ranks": comm.size, "threads": numba.get_num_threads(), "particles": total,
+            "steps": steps, "evaluations": model.evaluations - evaluations0, "wall_s": wall,
             "particle_steps_per_s": total * steps / wall,
-            "particle_steps_per_s_per_core": total * steps / wall / comm.size,
+            "particle_steps_per_s_per_core":
+                total * steps / wall / (comm.size * numba.get_num_threads()),
             "rebuilds": model.rebuilds - rebuilds0,
             "memory_bytes_per_particle": mem / total,
             "halo_particles_max": halo,
@@ -91,32 +143,75 @@ def _mpirun() -> str:
     return found
 
 
-def measure(*, particles: int, steps: int, ranks: list[int], models: list[str]) -> dict:
-    """Run the worker for each model and rank count and collect its figures."""
+def _combinations(ranks: list[int], threads: list[int]) -> list[tuple[int, int]]:
+    """(ranks, threads per rank) pairs that fit the machine's cores (all of them if unknown)."""
+    cores = os.cpu_count() or 1
+    return [(r, t) for r in ranks for t in threads if r * t <= cores]
+
+
+def measure(*, particles: int, steps: int, ranks: list[int], threads: list[int],
+            models: list[str]) -> dict:
+    """Run the worker for each model, rank and thread count, and collect its figures."""
     rows = []
-    for model, r in ((m, r) for m in models for r in ranks):
+    for model, (r, t) in ((m, c) for m in models for c in _combinations(ranks, threads)):
         cmd = [_mpirun(), "-n", str(r), sys.executable, "-m", "hybrid_fx.solvers.cli", "bench",
                "--worker", "--particles", str(particles), "--steps", str(steps),
                "--model", model]
         done = subprocess.run(cmd, capture_output=True, text=True, check=False,
-                              env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+                              env={**os.environ, "NUMBA_NUM_THREADS": str(t)})
         if done.returncode != 0:
-            raise RuntimeError(f"bench worker on {r} rank(s) failed:\n{done.stderr[-2000:]}")
+            raise RuntimeError(f"bench worker on {r} rank(s) x {t} thread(s) failed:\n"
+                               f"{done.stderr[-2000:]}")
         rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
     return {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]},
             "command": f"hybrid-fx bench --particles {particles} --steps {steps} "
-                       f"--model {','.join(models)}",
+                       f"--model {','.join(models)} --ranks {','.join(map(str, ranks))} "
+                       f"--threads {','.join(map(str, threads))}",
             "results": rows}
 
 
+def shot(*, cell_size: str, end_time: str, ranks: int, threads: int) -> dict:
+    """Run the shot with ``hybrid-fx run`` on ``ranks`` x ``threads``; its time to solution.
+
+    Returns the wall time of the whole command [s] (start-up, meshing and output included)
+    and the run's own figures from summary.json.
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="hfx_shot_") as tmp:
+        folder = Path(tmp)
+        scene = shot_scene_file(folder, cell_size=cell_size, end_time=end_time)
+        cmd = [_mpirun(), "-n", str(ranks), sys.executable, "-m", "hybrid_fx.solvers.cli",
+               "run", str(scene), "--out", str(folder / "out"), "--no-progress"]
+        t0 = time.perf_counter()
+        done = subprocess.run(cmd, capture_output=True, text=True, check=False,
+                              env={**os.environ, "NUMBA_NUM_THREADS": str(threads)})
+        wall = time.perf_counter() - t0
+        if done.returncode != 0:
+            raise RuntimeError(f"bench shot failed:\n{done.stderr[-2000:]}")
+        summary = json.loads((folder / "out" / "summary.json").read_text())
+    keep = ("particles", "steps", "rhs_evaluations", "sim_time_us", "solve_s", "setup_s",
+            "energy_rel_error", "failed_elements", "scheme", "cfl", "viscous_safety",
+            "steps_set_by")
+    return {"ranks": ranks, "threads": threads, "cell_size": cell_size, "end_time": end_time,
+            "command_wall_s": wall, **{k: summary[k] for k in keep}}
+
+
 def table(results: dict) -> str:
-    """A plain-text table of :func:`measure`'s results."""
-    lines = [f"{'model':>9} {'ranks':>5} {'particles':>9} {'steps':>5} {'wall s':>7} "
-             f"{'p-steps/s':>11} {'per core':>11} {'B/particle':>10} {'halo':>7}"]
+    """A plain-text table of :func:`measure`'s results (and the shot's, if there)."""
+    lines = [f"{'model':>9} {'ranks':>5} {'threads':>7} {'particles':>9} {'steps':>5} "
+             f"{'wall s':>7} {'p-steps/s':>11} {'per core':>11} {'B/particle':>10} {'halo':>7}"]
     for r in results["results"]:
-        lines.append(f"{r['model']:>9} {r['ranks']:>5} {r['particles']:>9} {r['steps']:>5} "
+        lines.append(f"{r['model']:>9} {r['ranks']:>5} {r['threads']:>7} {r['particles']:>9} "
+                     f"{r['steps']:>5} "
                      f"{r['wall_s']:>7.2f} "
                      f"{r['particle_steps_per_s']:>11.3e} "
                      f"{r['particle_steps_per_s_per_core']:>11.3e} "
                      f"{r['memory_bytes_per_particle']:>10.0f} {r['halo_particles_max']:>7}")
+    if "shot" in results:
+        r = results["shot"]
+        lines.append(f"shot (Piekutowski, {r['cell_size']} cells, {r['particles']} particles, "
+                     f"{r['ranks']} rank(s) x {r['threads']} thread(s)): {r['sim_time_us']:.3g} "
+                     f"us in {r['command_wall_s']:.1f} s ({r['solve_s']:.1f} s stepping, "
+                     f"{r['steps']} steps, energy error {r['energy_rel_error']:.2e})")
     return "\n".join(lines)
