@@ -23,7 +23,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 COMPRESSION = 0.93
 
@@ -36,41 +35,43 @@ def _cells_for(particles: int) -> int:
     return n
 
 
-#: The shot's scene (scene-file form); the cell size and end time are set per run.
-SHOT: dict[str, Any] = {
-    "scene": {"name": "piekutowski", "end_time": "8 us"},
-    "output": {"interval": "1 us"},
-    "resolution": {"cell_size": "0.5 mm"},
-    "bodies": [
-        {"name": "plate", "type": "plate", "material": "aluminium", "thickness": "2.0 mm",
-         "size": ["30 mm", "30 mm"], "center": [0, 0, 0], "normal": [0, 0, 1]},
-        # 0.25 mm between sphere and plate: beyond the contact kernel's reach at t = 0.
-        {"name": "projectile", "type": "sphere", "material": "aluminium",
-         "diameter": "9.53 mm", "center": [0, 0, "6.015 mm"],
-         "velocity": {"speed": "6.7 km/s", "direction": [0, 0, -1]}},
-    ],
-}
+#: Piekutowski's shot: plate thickness and side, sphere diameter [cm], impact speed [cm/us].
+SHOT_PLATE = (0.20, 3.0)
+SHOT_SPHERE_DIAMETER = 0.953
+SHOT_SPEED = 0.67
 
 
 def shot_scene_file(folder: Path, *, cell_size: str, end_time: str) -> Path:
-    """Write the shot's scene file (TOML) into folder and return its path."""
-    lines = ['[scene]', 'name = "piekutowski"', f'end_time = "{end_time}"',
-             '[output]', 'interval = "1 us"', '[resolution]', f'cell_size = "{cell_size}"']
-    for body in SHOT["bodies"]:
-        lines.append("[[bodies]]")
-        for key, value in body.items():
-            lines.append(f"{key} = {_toml(value)}")
+    """Write the shot's scene file (TOML) into folder and return its path.
+
+    Args:
+        folder: Where to write ``piekutowski.toml``.
+        cell_size: Cell size, a length with its unit ("0.5 mm").
+        end_time: Simulated time after the sphere's surface reaches the plate, with its unit
+            (as benchmarks/lammps counts it). The sphere starts two cells and 0.25 mm above
+            the plate (a lattice sphere's outer particles lie up to 0.87 cells outside its
+            surface, and the contact kernel reaches 0.87 cells), and the run's end time adds
+            that flight.
+    """
+    from hybrid_fx.units import Dimension, parse_quantity
+
+    cell = parse_quantity(cell_size, Dimension.LENGTH)
+    after = parse_quantity(end_time, Dimension.TIME)
+    thickness, side = SHOT_PLATE
+    gap = 2.0 * cell + 0.025
+    z = 0.5 * thickness + gap + 0.5 * SHOT_SPHERE_DIAMETER
+    lines = ["[scene]", 'name = "piekutowski"', f"end_time = {after + gap / SHOT_SPEED!r}",
+             "[output]", f"interval = {(after + gap / SHOT_SPEED) / 8!r}",
+             "[resolution]", f"cell_size = {cell!r}",
+             "[[bodies]]", 'name = "plate"', 'type = "plate"', 'material = "aluminium"',
+             f"thickness = {thickness!r}", f"size = [{side!r}, {side!r}]",
+             "center = [0.0, 0.0, 0.0]", "normal = [0.0, 0.0, 1.0]",
+             "[[bodies]]", 'name = "projectile"', 'type = "sphere"', 'material = "aluminium"',
+             f"diameter = {SHOT_SPHERE_DIAMETER!r}", f"center = [0.0, 0.0, {z!r}]",
+             f"velocity = {{ speed = {SHOT_SPEED!r}, direction = [0.0, 0.0, -1.0] }}"]
     path = folder / "piekutowski.toml"
     path.write_text("\n".join(lines) + "\n")
     return path
-
-
-def _toml(value: object) -> str:
-    if isinstance(value, dict):
-        return "{ " + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + " }"
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml(v) for v in value) + "]"
-    return json.dumps(value)
 
 
 def worker(*, particles: int, steps: int, strength: bool = True) -> int:

@@ -8,13 +8,16 @@ from hybrid_fx.solvers import bench
 
 def test_shot_scene_is_piekutowskis_shot(tmp_path):
     scene = load_scene(bench.shot_scene_file(tmp_path, cell_size="0.7 mm", end_time="2 us"))
-    assert scene.end_time == pytest.approx(2.0) and scene.cell_size == pytest.approx(0.07)
+    gap = 2 * 0.07 + 0.025  # two cells and 0.25 mm [cm]
+    # the end time counts from contact: the flight over the gap is added
+    assert scene.end_time == pytest.approx(2.0 + gap / 0.67)
+    assert scene.cell_size == pytest.approx(0.07)
     plate, sphere = scene.bodies
     assert plate.thickness == pytest.approx(0.2)  # 2.0 mm [cm]
     assert 2 * sphere.radius == pytest.approx(0.953)  # 9.53 mm
     assert sphere.velocity.speed == pytest.approx(0.67)  # 6.7 km/s [cm/us]
-    # It starts clear of the plate: 0.25 mm between the sphere and the plate's top face.
-    assert sphere.center[2] - sphere.radius - plate.thickness / 2 == pytest.approx(0.025)
+    assert sphere.center[2] - sphere.radius - plate.thickness / 2 == pytest.approx(gap)
+    assert plate.size == pytest.approx((3.0, 3.0))
 
 
 def test_combinations_fit_the_cores(monkeypatch):
