@@ -4,10 +4,18 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import numba
 import pytest
 from mpi4py import MPI
 
 import hybrid_fx  # noqa: F401  (sets up the DOLFINx wheel before dolfinx/petsc4py)
+from hybrid_fx.solvers.cli import available_cores
+
+# The ranks of `mpirun -n 2 pytest` share the machine's cores, as `hybrid-fx run`'s do
+# (hybrid_fx.solvers.cli.configure_threads): numba's OpenMP threads on an oversubscribed
+# core spin and slow the whole suite. The threaded kernels' tests choose their own chunks.
+numba.set_num_threads(max(1, min(numba.config.NUMBA_NUM_THREADS,
+                                 available_cores() // MPI.COMM_WORLD.size)))
 
 
 @pytest.fixture
