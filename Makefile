@@ -26,7 +26,7 @@ test-mpi: $(STAMP)
 	$(MPIRUN) -n 2 $(PY) -m pytest -q -m "not serial" -p no:cacheprovider tests
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check hybrid_fx geometry solvers tests demos
+	$(VENV)/bin/ruff check hybrid_fx geometry solvers tests demos benchmarks
 	$(VENV)/bin/mypy hybrid_fx geometry solvers
 
 bench: $(STAMP)

@@ -124,7 +124,8 @@ def configure_threads(comm) -> int:
     node.Free()
     if "NUMBA_NUM_THREADS" in os.environ:
         return numba.get_num_threads()
-    threads = max(1, min(available_cores() // local_ranks, numba.config.NUMBA_NUM_THREADS))
+    most = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # set at import
+    threads = max(1, min(available_cores() // local_ranks, most))
     numba.set_num_threads(threads)
     return threads
 

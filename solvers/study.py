@@ -566,8 +566,9 @@ def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | No
 
     Runs ``jobs`` variants (or ballistic-limit speeds) at once through ``runner`` (a fake one
     in tests; by default :func:`subprocess_runner`, each run on its share of the cores, so
-    that the runs' threads do not compete for them). Returns the study folder, holding ``results.csv`` and, for a ballistic-limit
-    search, ``ballistic_limit.csv`` and ``ballistic_limit.png``.
+    that the runs' threads do not compete for them). Returns the study folder, holding
+    ``results.csv`` and, for a ballistic-limit search, ``ballistic_limit.csv`` and
+    ``ballistic_limit.png``.
 
     Raises:
         StudyError: If the study file or any variant is bad (before anything runs).

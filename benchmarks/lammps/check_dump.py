@@ -20,6 +20,7 @@ R_SPHERE, PLATE_T, L0 = 9.53 / 2, 2.0, 0.4
 
 
 def load(path):
+    """A LAMMPS custom dump: (step, {column: values})."""
     with open(path) as f:
         lines = f.readlines()
     step, n = int(lines[1]), int(lines[3])
@@ -29,6 +30,7 @@ def load(path):
 
 
 def check(path):
+    """Print the physical checks of one dump."""
     step, d = load(path)
     typ, x, y, z, vz = d["type"].astype(int), d["x"], d["y"], d["z"], d["vz"]
     plate, sphere = (typ == 1) | (typ == 3), (typ == 2) | (typ == 4)

@@ -112,11 +112,12 @@ ERODE_FRACTION = 0.5  # erode a particle once it has fewer bonds than this x its
 
 
 def frac(a):
+    """The fractional part of a, rounded to 1e-9 (a lattice origin in units of l0)."""
     return round(a - math.floor(a), 9) % 1.0
 
 
 def nodes(n, centre, l0):
-    """n lattice nodes, spacing l0, centred on `centre`; returns (coords, lattice origin)."""
+    """N lattice nodes, spacing l0, centred on `centre`; returns (coords, lattice origin)."""
     c = [centre + (i - (n - 1) / 2) * l0 for i in range(n)]
     return c, frac(c[0] / l0)
 
@@ -149,6 +150,7 @@ def geometry(l0):
 
 
 def tlsph_coeff(t, q1):
+    """The smd/tlsph pair_coeff card of atom type t with linear viscosity q1."""
     return f"""pair_coeff      {t} {t} smd/tlsph *COMMON {RHO!r} {E!r} {NU!r} {q1!r} {Q2!r} {HG!r} {CP!r} &
                 *EOS_SHOCK {C0!r} {S_HUG!r} {GAMMA_ARG!r} &
                 *JOHNSON_COOK {JC_A!r} {JC_B!r} {JC_N!r} {JC_C!r} {JC_EPSDOT0!r} {JC_T0!r} {JC_TMELT!r} {JC_M!r} &
@@ -178,6 +180,7 @@ unfix           stop"""
 
 
 def lammps_input(l0, end_time, g):
+    """The LAMMPS input for spacing l0 [mm], end_time [us] after contact, geometry g."""
     v_sphere = 4.0 / 3.0 * math.pi * R_SPHERE**3 / g["n_sphere"]  # [mm^3]
     v_plate = PLATE_W**2 * PLATE_T / g["n_plate"]  # [mm^3]
     h, cr = KERNEL_DIAMETER * l0, CONTACT_RADIUS * l0
@@ -320,6 +323,7 @@ write_dump      all custom final.dump id type mol x y z vx vy vz c_epl c_dam c_e
 
 
 def main():
+    """Write the input (or print the particle counts) for the command-line arguments."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--spacing", type=float, default=0.4, help="lattice spacing l0 [mm]")
     ap.add_argument("--end-time", type=float, default=8.0, help="end time after first contact [us]")
