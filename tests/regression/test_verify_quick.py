@@ -61,8 +61,8 @@ def test_elastic_wave_speed_and_stress_jump_converge(report):
     # the speed error was +0.3% with RK 2a at CFL 0.3 and -2.9% at CFL 0.15 (code before the
     # kick-drift-kick default), -2.9%, -1.4% and -2.4% with kick-drift-kick at CFL 0.5, 0.3
     # and 0.15. So the bound is that band, not the one step's luck, and two such points
-    # give no order. Measured now: speed +2.2% at 0.7 mm, -2.9% at 0.5 mm; stress jump -6.3%,
-    # +1.2%.
+    # give no order. Measured now (2026-12-16): speed +2.9% at 0.7 mm, -1.8% at 0.5 mm;
+    # stress jump -7.1%, -1.6% (at half the step, +1.9% and +0.4%: the ringing plateau).
     assert abs(coarse["errors"]["speed"]) < 0.035
     assert abs(fine["errors"]["speed"]) < 0.035
     assert abs(fine["errors"]["stress_jump"]) < 0.03
