@@ -145,8 +145,10 @@ def _mpirun() -> str:
 
 
 def _combinations(ranks: list[int], threads: list[int]) -> list[tuple[int, int]]:
-    """(ranks, threads per rank) pairs that fit the machine's cores (all of them if unknown)."""
-    cores = os.cpu_count() or 1
+    """(ranks, threads per rank) pairs that fit the cores this process may use."""
+    from hybrid_fx.threads import available_cores
+
+    cores = available_cores()
     return [(r, t) for r in ranks for t in threads if r * t <= cores]
 
 

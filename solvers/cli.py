@@ -99,25 +99,19 @@ def _petsc_options(text: str) -> dict[str, str]:
     return opts
 
 
-def available_cores() -> int:
-    """The cores this process may run on (its affinity mask where the OS has one)."""
-    import os
-
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
-
-
 def configure_threads(comm) -> int:
     """Set numba's threads per rank; returns them. Collective (a shared-memory split).
 
-    NUMBA_NUM_THREADS, where set, decides. Otherwise the ranks on one node share its cores:
-    ``mpirun -n 2`` on two cores gives each rank one thread, a single rank gets both.
+    NUMBA_NUM_THREADS, where set, decides. Otherwise the ranks on one node share its cores
+    (:func:`hybrid_fx.threads.threads_per_rank`): ``mpirun -n 2`` on two cores gives each
+    rank one thread, a single rank gets both.
     """
     import os
 
     import numba
     from mpi4py import MPI
+
+    from hybrid_fx.threads import threads_per_rank
 
     node = comm.Split_type(MPI.COMM_TYPE_SHARED)
     local_ranks = node.Get_size()
@@ -125,7 +119,7 @@ def configure_threads(comm) -> int:
     if "NUMBA_NUM_THREADS" in os.environ:
         return numba.get_num_threads()
     most = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # set at import
-    threads = max(1, min(available_cores() // local_ranks, most))
+    threads = min(threads_per_rank(local_ranks), most)
     numba.set_num_threads(threads)
     return threads
 

@@ -29,7 +29,8 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_fx.scene import SceneError, parse_scene
-from hybrid_fx.solvers.cli import EXIT_DIVERGED, available_cores
+from hybrid_fx.solvers.cli import EXIT_DIVERGED
+from hybrid_fx.threads import available_cores, threads_per_rank
 from hybrid_fx.units import Dimension, UnitError, parse_quantity, to_unit
 
 log = logging.getLogger("hybrid_fx")
@@ -382,7 +383,7 @@ def subprocess_runner(folder: Path, settings: Settings, overwrite: bool, *,
     """
     env = dict(os.environ)
     if cores is not None and "NUMBA_NUM_THREADS" not in env:
-        env["NUMBA_NUM_THREADS"] = str(max(1, cores // settings.ranks))
+        env["NUMBA_NUM_THREADS"] = str(threads_per_rank(settings.ranks, cores))
     cli, run_dir = [sys.executable, "-m", "hybrid_fx.solvers.cli"], folder / "run"
     cmd = [*cli, "run", str(folder / "scene.toml"), "--out", str(run_dir), "--no-progress"]
     stopped = _read_json(run_dir / "summary.json").get("status") in (None, "interrupted")
@@ -575,7 +576,8 @@ def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | No
     """
     study = load_study(path, out=out, jobs=jobs)
     if runner is None:
-        runner = functools.partial(subprocess_runner, cores=max(1, available_cores() // study.jobs))
+        runner = functools.partial(subprocess_runner,
+                                   cores=threads_per_rank(study.jobs, available_cores()))
     study.out.mkdir(parents=True, exist_ok=True)
     pool = ThreadPoolExecutor(max_workers=study.jobs)
     try:

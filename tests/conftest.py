@@ -9,13 +9,12 @@ import pytest
 from mpi4py import MPI
 
 import hybrid_fx  # noqa: F401  (sets up the DOLFINx wheel before dolfinx/petsc4py)
-from hybrid_fx.solvers.cli import available_cores
+from hybrid_fx.threads import threads_per_rank
 
 # The ranks of `mpirun -n 2 pytest` share the machine's cores, as `hybrid-fx run`'s do
-# (hybrid_fx.solvers.cli.configure_threads): numba's OpenMP threads on an oversubscribed
-# core spin and slow the whole suite. The threaded kernels' tests choose their own chunks.
-numba.set_num_threads(max(1, min(numba.config.NUMBA_NUM_THREADS,
-                                 available_cores() // MPI.COMM_WORLD.size)))
+# (hybrid_fx.threads): numba's OpenMP threads on an oversubscribed core spin and slow the
+# whole suite. The threaded kernels' tests choose their own chunks.
+numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS, threads_per_rank(MPI.COMM_WORLD.size)))
 
 
 @pytest.fixture
@@ -48,3 +47,17 @@ def plate_scene(**numerics):
              "velocity": {"speed": "500 m/s", "direction": [0, 0, -1]}},
         ],
     }
+
+
+def one_and_three_threads(range_pass, threads_pass, count, args, outputs):
+    """A compiled pass run over its whole range at once and split into three thread ranges.
+
+    ``range_pass(lo, hi, *args, *out)`` and ``threads_pass(nt, *args, *out)`` are a kernel's
+    two forms, ``count`` its range (pairs or elements) and ``outputs()`` makes fresh output
+    arrays. Returns (one, three): the outputs of each.
+    """
+    one, three = outputs(), outputs()
+    range_pass(0, count, *args, *one)
+    threads_pass(3, *args, *three)
+    return one, three
+

@@ -36,6 +36,8 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from hybrid_fx.threads import chunk, threads_for
+
 #: Reference coordinates of the 8 corners, (8, 3), DOLFINx order.
 CORNERS = np.array([[(k >> d) & 1 for d in range(3)] for k in range(8)], dtype=np.float64)
 #: dN_k/dxi_d at the centroid: each factor not differentiated is 1/2 there, so +-1/4.
@@ -196,7 +198,7 @@ def shear_kernel(x, B, V0, mu, d, Ep, active, energy, forces, S, F):
     See :func:`shear_forces` for the arguments.
     """
     n = x.shape[0]
-    nt = max(1, min(numba.get_num_threads(), n // MIN_ELEMENTS_PER_THREAD))
+    nt = threads_for(n, MIN_ELEMENTS_PER_THREAD)
     if nt == 1:
         _shear_kernel_range(0, n, x, B, V0, mu, d, Ep, active, energy, forces, S, F)
     else:
@@ -207,8 +209,8 @@ def shear_kernel(x, B, V0, mu, d, Ep, active, energy, forces, S, F):
 def _shear_kernel_threads(nt, x, B, V0, mu, d, Ep, active, energy, forces, S, F):
     n = x.shape[0]
     for t in numba.prange(nt):
-        _shear_kernel_range(n * t // nt, n * (t + 1) // nt, x, B, V0, mu, d, Ep, active,
-                            energy, forces, S, F)
+        lo, hi = chunk(n, t, nt)
+        _shear_kernel_range(lo, hi, x, B, V0, mu, d, Ep, active, energy, forces, S, F)
 
 
 def shear_forces(

@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hybrid_fx.elements.hexahedron import MIN_ELEMENTS_PER_THREAD
+from hybrid_fx.threads import chunk, threads_for
 
 #: Hexahedron faces as corner cycles (DOLFINx order), each ordered so that the right-hand rule
 #: gives the outward normal: x = 0, x = 1, y = 0, y = 1, z = 0, z = 1.
@@ -34,6 +35,7 @@ FACES = np.array(
     dtype=np.int64,
 )
 FACES.setflags(write=False)
+
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _centroid_from_apex(x, xc, e, f):
@@ -174,7 +176,7 @@ def tension_kernel(x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J):
     pre-zeroed; rows of inactive elements are left untouched. See :func:`tension_forces`.
     """
     n = x.shape[0]
-    nt = max(1, min(numba.get_num_threads(), n // MIN_ELEMENTS_PER_THREAD))
+    nt = threads_for(n, MIN_ELEMENTS_PER_THREAD)
     if nt == 1:
         _tension_kernel_range(0, n, x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J)
     else:
@@ -185,8 +187,9 @@ def tension_kernel(x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J):
 def _tension_kernel_threads(nt, x, xc, V0p, kappa, D, active, energy, fcorner, fcentre, J):
     n = x.shape[0]
     for t in numba.prange(nt):
-        _tension_kernel_range(n * t // nt, n * (t + 1) // nt, x, xc, V0p, kappa, D, active,
-                              energy, fcorner, fcentre, J)
+        lo, hi = chunk(n, t, nt)
+        _tension_kernel_range(lo, hi, x, xc, V0p, kappa, D, active, energy, fcorner,
+                              fcentre, J)
 
 
 def tension_forces(

@@ -25,6 +25,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from hybrid_fx.threads import chunk, threads_for
+
 #: A reference pair counts as compressed below r0 (1 - REST_TOLERANCE): the rest distances are
 #: computed by other floating-point operations than r, and a last-bit difference must not
 #: make rho differ from rho0 at rest.
@@ -40,17 +42,6 @@ CLOSING_WEIGHT = 2.0
 #: Pairs per thread below which a pair kernel runs on one thread (the per-thread sums and
 #: their reduction cost more than they save).
 MIN_PAIRS_PER_THREAD = 20_000
-
-
-def _threads(m: int) -> int:
-    """Threads for a pass over m pairs: numba's thread count, fewer for short lists."""
-    return max(1, min(numba.get_num_threads(), m // MIN_PAIRS_PER_THREAD))
-
-
-@numba.njit(cache=True, inline="always")
-def _chunk(m, t, nt):
-    """The pair range [lo, hi) of thread t of nt."""
-    return m * t // nt, m * (t + 1) // nt
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -91,7 +82,7 @@ def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
     (:mod:`hybrid_fx.particles.deformation`); the density is their sum.
     """
     m = pi.shape[0]
-    nt = _threads(m)
+    nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
         _density_range(0, m, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact)
     else:
@@ -104,7 +95,7 @@ def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
     n = rho.shape[0]
     buf = np.zeros((nt, 2, n))  # one set of sums per thread: pairs scatter to i and j
     for t in numba.prange(nt):
-        lo, hi = _chunk(m, t, nt)
+        lo, hi = chunk(m, t, nt)
         _density_range(lo, hi, pi, pj, r0, x, rho0, h, nhat, beta, buf[t, 0], buf[t, 1])
     for i in numba.prange(n):
         for t in range(nt):
@@ -214,7 +205,7 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
             [g/us], for :func:`viscous_work`.
     """
     m = pi.shape[0]
-    nt = _threads(m)
+    nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
         _forces_range(0, m, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
                       cv, visc_linear, visc_quadratic, conduction, reach, force, dissipation,
@@ -234,7 +225,7 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c
     fbuf = np.zeros((nt, n, 3))
     sbuf = np.zeros((nt, 4, n))  # dissipation, heat, closing, damping
     for t in numba.prange(nt):
-        lo, hi = _chunk(m, t, nt)
+        lo, hi = chunk(m, t, nt)
         _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
                       cv, visc_linear, visc_quadratic, conduction, reach, fbuf[t],
                       sbuf[t, 0], sbuf[t, 1], sbuf[t, 2], sbuf[t, 3], visc_coef)
@@ -280,7 +271,7 @@ def viscous_work(pi, pj, visc_coef, v_force, v_mid, power):
     the energy error then shows the overshoot.
     """
     m = pi.shape[0]
-    nt = _threads(m)
+    nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
         _work_range(0, m, pi, pj, visc_coef, v_force, v_mid, power)
     else:
@@ -293,7 +284,7 @@ def _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power):
     n = power.shape[0]
     buf = np.zeros((nt, n))
     for t in numba.prange(nt):
-        lo, hi = _chunk(m, t, nt)
+        lo, hi = chunk(m, t, nt)
         _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, buf[t])
     for i in numba.prange(n):
         for t in range(nt):

@@ -21,5 +21,7 @@ def test_shot_scene_is_piekutowskis_shot(tmp_path):
 
 
 def test_combinations_fit_the_cores(monkeypatch):
-    monkeypatch.setattr(bench.os, "cpu_count", lambda: 2)
+    import hybrid_fx.threads
+
+    monkeypatch.setattr(hybrid_fx.threads, "available_cores", lambda: 2)
     assert bench._combinations([1, 2], [1, 2]) == [(1, 1), (1, 2), (2, 1)]

@@ -1,0 +1,35 @@
+"""numba's threads: how many a rank takes, and how a compiled pass splits its range over them.
+
+One rule for the cores: the ranks (or concurrent runs) on a node share its cores, so each
+gets ``cores // ranks`` threads, at least one (OpenMP threads on an oversubscribed core spin
+and slow every rank down). ``hybrid-fx run``, a study's runs and the test suite all use it.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numba
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its affinity mask where the OS has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def threads_per_rank(ranks: int, cores: int | None = None) -> int:
+    """Threads for each of ``ranks`` ranks sharing ``cores`` (default: this process's)."""
+    return max(1, (available_cores() if cores is None else cores) // max(1, ranks))
+
+
+def threads_for(count: int, min_per_thread: int) -> int:
+    """Threads for a pass over ``count`` items: numba's, fewer where each would get few."""
+    return max(1, min(numba.get_num_threads(), count // min_per_thread))
+
+
+@numba.njit(cache=True, inline="always")
+def chunk(m, t, nt):
+    """The range [lo, hi) of thread t of nt over m items."""
+    return m * t // nt, m * (t + 1) // nt
