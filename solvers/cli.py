@@ -143,7 +143,6 @@ def _run(args: argparse.Namespace) -> int:
 
     comm = MPI.COMM_WORLD
     configure_logging(comm)
-    threads = configure_threads(comm)
     try:
         # Every rank validates the scene itself: no collective before the input is known good.
         scene = load_scene(args.scene, end_time=args.end_time,
@@ -159,6 +158,7 @@ def _run(args: argparse.Namespace) -> int:
         if comm.rank == 0:
             print(f"hybrid-fx: error: {err}", file=sys.stderr)
         return EXIT_USER_ERROR
+    threads = configure_threads(comm)  # collective: after the input is known good
     out = args.out
     if out is None:
         out = comm.bcast(_default_out(scene.name) if comm.rank == 0 else None, root=0)
