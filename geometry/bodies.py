@@ -164,6 +164,30 @@ def _in_plane_axis(
     return projected / np.linalg.norm(projected)
 
 
+def frame(axis: Sequence[float], in_plane_x: Sequence[float] | None = None, *,
+          what: str = "axis") -> npt.NDArray[np.float64]:
+    """A right-handed orthonormal frame (rows e1, e3 x e1, e3) whose third axis is ``axis``.
+
+    e1 is ``in_plane_x`` orthogonalised against the axis, or without one the coordinate axis
+    least aligned with it.
+
+    Raises:
+        ValueError: On a zero axis (named ``what`` in the message) or an in_plane_x parallel
+            to it.
+    """
+    e3 = _unit(axis, what)
+    e1 = _in_plane_axis(e3, in_plane_x)
+    return np.stack([e1, np.cross(e3, e1), e3])
+
+
+def check_cylinder(radius: float, length: float, cell_size: float, inner_radius: float) -> None:
+    """Raise ValueError unless the sizes [cm] make a cylinder (or tube) that can be meshed."""
+    if not (radius > 0.0 and length > 0.0 and cell_size > 0.0):
+        raise ValueError("radius, length and cell_size must be positive")
+    if not 0.0 <= inner_radius < radius:
+        raise ValueError(f"inner_radius {inner_radius} must be in [0, radius {radius})")
+
+
 # Growth factor per cell of the graded lateral cells outside a plate's fine region.
 PLATE_GROWTH = 1.1
 
@@ -218,10 +242,8 @@ def plate(
         raise ValueError("thickness, size and lateral_cell_size must be positive")
     if cells_through < 1:
         raise ValueError(f"cells_through must be >= 1, got {cells_through}")
-    e3 = _unit(normal, "normal")
-    e1 = _in_plane_axis(e3, in_plane_x)
     # size[1] runs along normal x in_plane_x, as documented; e1 x (e3 x e1) = e3.
-    axes = np.stack([e1, np.cross(e3, e1), e3])
+    axes = frame(normal, in_plane_x, what="normal")
     h = lateral_cell_size
     if fine_region is None:
         breaks = [np.array([-size[0] / 2, size[0] / 2]), np.array([-size[1] / 2, size[1] / 2])]
@@ -336,13 +358,8 @@ def cylinder(
     Raises:
         ValueError: On non-positive sizes or a bore not inside the radius.
     """
-    if not (radius > 0.0 and length > 0.0 and cell_size > 0.0):
-        raise ValueError("radius, length and cell_size must be positive")
-    if not 0.0 <= inner_radius < radius:
-        raise ValueError(f"inner_radius {inner_radius} must be in [0, radius {radius})")
-    a = _unit(axis, "axis")
-    e1 = _in_plane_axis(a, None)
-    e2 = np.cross(a, e1)
+    check_cylinder(radius, length, cell_size, inner_radius)
+    e1, e2, a = frame(axis)
     # Cells per quarter: a tube's outer arc (pi R / 2) sets them; a solid cylinder's balance
     # its core edge (0.8 R) against its outer arc, about 1.2 R, so neither is far off size.
     arc = 0.5 * math.pi * radius if inner_radius > 0 else 1.2 * radius

@@ -30,6 +30,8 @@ import gmsh
 import numpy as np
 import numpy.typing as npt
 
+from hybrid_fx.geometry.bodies import check_cylinder, frame
+
 #: Fewest cells across a lattice body's diameter, and across a tube's wall: a body thinner
 #: than that gets smaller cells (a 0.5 mm sphere at 0.5 mm cells would have none).
 MIN_CELLS_ACROSS = 4
@@ -110,15 +112,6 @@ class LatticeBody:
         return [tag]
 
 
-def _frame(axis: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """A right-handed orthonormal frame (rows) whose third axis is the unit vector axis."""
-    a = axis / np.linalg.norm(axis)
-    guess = np.eye(3)[int(np.argmin(np.abs(a)))]
-    e1 = guess - np.dot(guess, a) * a
-    e1 /= np.linalg.norm(e1)
-    return np.stack([e1, np.cross(a, e1), a])
-
-
 def sphere(*, radius: float, center: tuple[float, float, float],
            direction: tuple[float, float, float], cell_size: float) -> LatticeBody:
     """A lattice sphere of cubes of edge ``cell_size`` [cm], a body diagonal along direction.
@@ -133,11 +126,11 @@ def sphere(*, radius: float, center: tuple[float, float, float],
     cell_size = min(cell_size, 2.0 * radius / MIN_CELLS_ACROSS)
     # Rotate a frame whose z is the direction so that the lattice diagonal (1,1,1)/sqrt 3
     # becomes that z: the lattice axes are then the rows of R^T F.
-    frame = _frame(np.asarray(direction, dtype=float))
+    along = frame(direction)
     d = np.array([1.0, 1.0, 1.0]) / math.sqrt(3.0)
     e1 = np.array([1.0, -1.0, 0.0]) / math.sqrt(2.0)
     diagonal_frame = np.stack([e1, np.cross(d, e1), d])  # rows: its own axes in lattice terms
-    axes = diagonal_frame.T @ frame  # lattice axis k in the world
+    axes = diagonal_frame.T @ along  # lattice axis k in the world
     r2 = radius * radius
     return LatticeBody(inside=lambda p: np.einsum("ij,ij->i", p, p) < r2,
                        half_extent=(radius,) * 3, spacing=(cell_size,) * 3,
@@ -155,10 +148,7 @@ def cylinder(*, radius: float, length: float, center: tuple[float, float, float]
     Raises:
         ValueError: On non-positive sizes or a bore not inside the radius.
     """
-    if not (radius > 0.0 and length > 0.0 and cell_size > 0.0):
-        raise ValueError("radius, length and cell_size must be positive")
-    if not 0.0 <= inner_radius < radius:
-        raise ValueError(f"inner_radius {inner_radius} must be in [0, radius {radius})")
+    check_cylinder(radius, length, cell_size, inner_radius)
     cell_size = min(cell_size, 2.0 * radius / MIN_CELLS_ACROSS)
     if inner_radius > 0.0:
         cell_size = min(cell_size, (radius - inner_radius) / MIN_CELLS_ACROSS_WALL)
@@ -172,4 +162,4 @@ def cylinder(*, radius: float, length: float, center: tuple[float, float, float]
 
     return LatticeBody(inside=inside, half_extent=(radius, radius, half),
                        spacing=(cell_size, cell_size, along), origin=center,
-                       axes=tuple(map(tuple, _frame(np.asarray(axis, dtype=float)))))
+                       axes=tuple(map(tuple, frame(axis))))
