@@ -5,6 +5,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from hybrid_fx.elements import hexahedron as hx
+from tests.conftest import one_and_three_threads
 
 MU = 0.271  # aluminium shear modulus [Mbar], Appendix B
 UNIT = hx.CORNERS[None].copy()  # the reference cube [0, 1]^3 cm
@@ -182,12 +183,9 @@ def test_threaded_shear_kernel_writes_what_one_thread_writes():
     args = (x, hx.reference_gradients(X0), hx.reference_volumes(X0), np.full(n, MU),
             rng.uniform(0, 0.5, n), 0.01 * rng.standard_normal((n, 3, 3)), rng.random(n) > 0.2)
 
-    def outputs():
-        return np.zeros(n), np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
-
-    one, three = outputs(), outputs()
-    hx._shear_kernel_range(0, n, *args, *one)
-    hx._shear_kernel_threads(3, *args, *three)
+    one, three = one_and_three_threads(
+        hx._shear_kernel_range, hx._shear_kernel_threads, n, args,
+        lambda: (np.zeros(n), np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3))))
     assert np.abs(one[1]).sum() > 0
     for p, q in zip(one, three, strict=True):
         np.testing.assert_array_equal(q, p)

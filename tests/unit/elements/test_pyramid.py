@@ -6,6 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from hybrid_fx.elements import hexahedron as hx
 from hybrid_fx.elements import pyramid as py
+from tests.conftest import one_and_three_threads
 
 KAPPA = 0.7832  # aluminium bulk modulus [Mbar], Appendix B
 UNIT = hx.CORNERS[None].copy()
@@ -209,12 +210,9 @@ def test_threaded_tension_kernel_writes_what_one_thread_writes():
     args = (x, x.mean(axis=1), V0p, np.full(n, KAPPA), rng.uniform(0, 0.5, n),
             rng.random(n) > 0.2)
 
-    def outputs():
-        return np.zeros(n), np.zeros((n, 8, 3)), np.zeros((n, 3)), np.zeros((n, 6))
-
-    one, three = outputs(), outputs()
-    py._tension_kernel_range(0, n, *args, *one)
-    py._tension_kernel_threads(3, *args, *three)
+    one, three = one_and_three_threads(
+        py._tension_kernel_range, py._tension_kernel_threads, n, args,
+        lambda: (np.zeros(n), np.zeros((n, 8, 3)), np.zeros((n, 3)), np.zeros((n, 6))))
     assert np.abs(one[1]).sum() > 0
     for p, q in zip(one, three, strict=True):
         np.testing.assert_array_equal(q, p)

@@ -6,6 +6,7 @@ import pytest
 from hybrid_fx.particles import kernels
 from hybrid_fx.particles.lattice import CENTRE, CORNER
 from hybrid_fx.particles.neighbours import neighbour_pairs
+from tests.conftest import one_and_three_threads
 
 RHO0 = 2.7
 BETA = 3.0 / 8.0
@@ -44,6 +45,14 @@ def density(b, x):
     kernels.kernel_density(pi, pj, r0, np.ascontiguousarray(x), b["rho0"], b["h"], b["nhat"],
                            BETA, rho, contact)
     return rho + contact, (pi, pj, r0)
+
+
+def jittered_block(cells, seed):
+    """A BCC block compressed to 0.85 and jittered, random velocities: (b, x, v, rng)."""
+    rng = np.random.default_rng(seed)
+    b = bcc_block(cells)
+    x = 0.85 * b["x"] + rng.normal(0, 0.003, b["x"].shape)
+    return b, x, rng.normal(0, 0.1, x.shape), rng
 
 
 def test_density_is_exactly_rho0_at_rest():
@@ -91,11 +100,8 @@ def test_contact_kernel_between_bodies_is_linear_in_gap():
 def test_pair_forces_conserve_momentum_and_dissipate():
     # Given random compressed particles with random velocities and viscosity on,
     # Then forces sum to zero (round-off) and every pair's dissipation is >= 0.
-    rng = np.random.default_rng(0)
-    b = bcc_block(3)
-    x = 0.85 * b["x"] + rng.normal(0, 0.003, b["x"].shape)
+    b, x, v, rng = jittered_block(3, seed=0)
     n = len(x)
-    v = rng.normal(0, 0.1, (n, 3))
     rho, (pi, pj, r0) = density(b, x)
     a = rng.uniform(0.0, 1e-4, n)
     mass = np.full(n, 1e-3)
@@ -121,11 +127,8 @@ def test_viscous_work_at_the_kick_midpoint_is_the_kinetic_energy_the_kick_remove
     # the viscous work at the kick's midpoint velocities times dt, to round-off (the exact
     # heating of the kick-drift-kick scheme), whereas the dissipation at the forces' own
     # velocities differs from it at first order in dt.
-    rng = np.random.default_rng(3)
-    b = bcc_block(3)
-    x = 0.85 * b["x"] + rng.normal(0, 0.003, b["x"].shape)
+    b, x, v, rng = jittered_block(3, seed=3)
     n = len(x)
-    v = rng.normal(0, 0.1, (n, 3))
     _, (pi, pj, r0) = density(b, x)
     mass = rng.uniform(0.5e-3, 1.5e-3, n)
     force, diss, heat, closing, damping = np.zeros((n, 3)), *(np.zeros(n) for _ in range(4))
@@ -147,33 +150,25 @@ def test_threaded_pair_passes_agree_with_one_thread_to_round_off():
     # Given a compressed, jittered block with random velocities, When the pair passes run in
     # three per-thread sums (added afterwards) instead of one, Then density, forces,
     # dissipation, heat, closing speed, damping and viscous work agree to round-off.
-    rng = np.random.default_rng(5)
-    b = bcc_block(4)
-    x = 0.85 * b["x"] + rng.normal(0, 0.003, b["x"].shape)
+    b, x, v, rng = jittered_block(4, seed=5)
     n = len(x)
-    v = rng.normal(0, 0.1, (n, 3))
     _, (pi, pj, r0) = density(b, x)
     args = (pi, pj, r0, x, b["rho0"], b["h"], b["nhat"], BETA)
-    one, three = (b["rho0"].copy(), np.zeros(n)), (b["rho0"].copy(), np.zeros(n))
-    kernels._density_range(0, len(pi), *args, *one)
-    kernels._density_threads(3, *args, *three)
+    one, three = one_and_three_threads(kernels._density_range, kernels._density_threads,
+                                       len(pi), args, lambda: (b["rho0"].copy(), np.zeros(n)))
     for p, q in zip(one, three, strict=True):
         np.testing.assert_allclose(q, p, rtol=1e-13, atol=1e-15)
     a = rng.uniform(0.0, 1e-4, n)
     common = (pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, a, np.full(n, 1e-3),
               np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1, 1.0)
 
-    def outputs():
-        return (np.zeros((n, 3)), *(np.zeros(n) for _ in range(4)), np.zeros(len(pi)))
-
-    one, three = outputs(), outputs()
-    kernels._forces_range(0, len(pi), *common, *one)
-    kernels._forces_threads(3, *common, *three)
+    one, three = one_and_three_threads(
+        kernels._forces_range, kernels._forces_threads, len(pi), common,
+        lambda: (np.zeros((n, 3)), *(np.zeros(n) for _ in range(4)), np.zeros(len(pi))))
     assert np.abs(one[0]).sum() > 0 and one[1].sum() > 0
     for p, q in zip(one, three, strict=True):
         np.testing.assert_allclose(q, p, rtol=1e-12, atol=1e-14 * np.abs(p).max())
-    w1, w3 = np.zeros(n), np.zeros(n)
     vm = v + rng.normal(0, 0.01, v.shape)
-    kernels._work_range(0, len(pi), pi, pj, one[5], v, vm, w1)
-    kernels._work_threads(3, pi, pj, one[5], v, vm, w3)
+    (w1,), (w3,) = one_and_three_threads(kernels._work_range, kernels._work_threads, len(pi),
+                                         (pi, pj, one[5], v, vm), lambda: (np.zeros(n),))
     np.testing.assert_allclose(w3, w1, rtol=1e-12, atol=1e-14 * np.abs(w1).max())
