@@ -86,7 +86,8 @@ def test_default_demo_agrees_across_ranks_and_forms_a_debris_cloud(tmp_path):
     assert s2["failed_elements"] == pytest.approx(s1["failed_elements"], rel=0.02)
     frame = last_frame(tmp_path / "d1")
     behind = frame["position"][:, 2] < -0.0635 - 0.3  # 3 mm behind the bumper's rear face
-    assert behind.sum() > 0.08 * len(behind)  # measured 11.6% (the projectile is 12%)
+    # measured 11.6% (948 of 8,192; the projectile is 741, 9.0%: bumper debris too)
+    assert behind.sum() > 0.08 * len(behind)
     assert np.linalg.norm(frame["velocity"][behind], axis=1).mean() > 0.2  # > 2 km/s
 
 
