@@ -51,14 +51,6 @@ def _gather_corners(xg, conn, x, xc):
 
 
 @numba.njit(cache=True)
-def _scatter_add(index, values, out):
-    """out[index[k]] += values[k] row by row (np.add.at, compiled); local."""
-    for k in range(index.shape[0]):
-        for c in range(values.shape[1]):
-            out[index[k], c] += values[k, c]
-
-
-@numba.njit(cache=True)
 def _scatter_scaled(conn, f_shear, f_tension, fcentre, keep2, keep1, out):
     """out[corner] += keep2 f_shear + keep1 f_tension, out[centre] += keep1 fcentre; local.
 
@@ -175,6 +167,9 @@ class ElementTerms:
         self.energy_local = 0.0
         #: (owned x, owned forces, energy_local) after the last inelastic update.
         self._cached: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float] | None = None
+        #: (owned x, ghost row count, the split kinematics) of the last evaluation at
+        #: positions its inelastic update may meet again (kick-drift-kick's end of step).
+        self._evaluated: tuple[npt.NDArray[np.float64], int, tuple] | None = None
         self.plastic_work = 0.0
         self.damage_energy = 0.0
 
@@ -224,12 +219,12 @@ class ElementTerms:
         return np.array(self._f.getArray(readonly=True), dtype=np.float64).reshape(-1, 4)
 
     # -- forces -------------------------------------------------------------------------
-    def _kinematics(self, xg: npt.NDArray[np.float64], *, split: bool = False):
+    def _kinematics(self, xg: npt.NDArray[np.float64]):
         """Per element: tension and shear energies, corner and centre forces, S, J.
 
-        Returns (e1, e2, fcorner, fcentre, S, J); with ``split`` the corner forces come as
-        two arrays, shear then tension: (e1, e2, f_shear, f_tension, fcentre, S, J). Calls
-        the compiled kernels directly on buffers kept between calls (this is the hot path).
+        Returns (e1, e2, f_shear, f_tension, fcentre, S, J), the corner forces of shear and
+        of tension apart (damage scales them apart). Calls the compiled kernels directly on
+        buffers kept between calls (this is the hot path).
         """
         n = self.size_local
         if not hasattr(self, "_buf"):
@@ -241,11 +236,9 @@ class ElementTerms:
         e2, f, S, F = np.zeros(n), np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
         shear_kernel(x, self.B, self.V0, self.mu, st.d, st.Ep, active, e2, f, S, F)
         e1, fc, J = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 6))
-        ft = np.zeros((n, 8, 3)) if split else f
+        ft = np.zeros((n, 8, 3))
         tension_kernel(x, xc, self.V0p, self.kappa, st.D, active, e1, ft, fc, J)
-        if split:
-            return e1, e2, f, ft, fc, S, J
-        return e1, e2, f, fc, S, J
+        return e1, e2, f, ft, fc, S, J
 
     def forces(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Element forces -d(U1 + U2)/dc on the owned particles (n, 3); collective.
@@ -254,22 +247,29 @@ class ElementTerms:
         positions of the last inelastic update (every step's first evaluation) the forces
         that update left are returned without recomputing them; the ranks agree on that.
         """
-        hit = self._cached is not None and np.array_equal(x, self._cached[0])
-        if self.comm.size > 1:  # a rank at rest could match alone: decide together
-            hit = bool(self.comm.allreduce(int(hit), op=MPI.MIN))
-        if hit:
+        if self._same_positions(x, self._cached):
             assert self._cached is not None
             self.energy_local = self._cached[2]
             return self._cached[1].copy()
         xg = self._ghosted(x)
-        e1, e2, fcorner, fcentre, _, _ = self._kinematics(xg)
+        kin = self._kinematics(xg)
+        e1, e2, f_shear, f_tension, fcentre, _, _ = kin
+        # Kept for the inelastic update, which in kick-drift-kick comes at these positions.
+        self._evaluated = (x.copy(), xg.shape[0], kin)
         self.energy_local = float(e1.sum() + e2.sum())
         local = np.zeros((xg.shape[0], 4))
         force = np.zeros((xg.shape[0], 3))
-        _scatter_add(self.conn[:, :8].ravel(), fcorner.reshape(-1, 3), force)
-        _scatter_add(self.conn[:, 8], fcentre, force)
+        ones = np.ones(self.size_local)
+        _scatter_scaled(self.conn, f_shear, f_tension, fcentre, ones, ones, force)
         local[:, :3] = force
         return self._reverse_add(local)[:, :3]
+
+    def _same_positions(self, x: npt.NDArray[np.float64], kept: tuple | None) -> bool:
+        """Whether ``kept`` (a cache keyed by owned positions) is at ``x`` on every rank."""
+        hit = kept is not None and np.array_equal(x, kept[0])
+        if self.comm.size > 1:  # a rank at rest could match alone: decide together
+            hit = bool(self.comm.allreduce(int(hit), op=MPI.MIN))
+        return hit
 
     @property
     def updated_forces(self) -> npt.NDArray[np.float64]:
@@ -333,9 +333,17 @@ class ElementTerms:
         particles' velocities [cm/us], needed only by a rate-dependent yield stress.
         """
         st, p = self.state, self.props
-        xg = self._ghosted(x)
+        if self._same_positions(x, self._evaluated):
+            # The step's evaluation was here, with this element state: its kinematics hold
+            # (and its corner buffer, which the flow's shear recomputation below reads).
+            assert self._evaluated is not None
+            _, rows, kin = self._evaluated
+        else:
+            xg = self._ghosted(x)
+            rows, kin = xg.shape[0], self._kinematics(xg)
+        self._evaluated = None  # the state changes below
         thg = self._ghosted(np.repeat(theta[:, None], 3, axis=1))[:, 0]
-        e1, e2_before, f_shear, f_tension, fcentre, S, J = self._kinematics(xg, split=True)
+        e1, e2_before, f_shear, f_tension, fcentre, S, J = kin
         theta_e = np.empty(self.size_local)
         _element_means(self.conn, np.ascontiguousarray(thg), theta_e)
         self.temperature = theta_e
@@ -401,12 +409,12 @@ class ElementTerms:
         self.plastic_work += float(released_plastic.sum())
         self.damage_energy += float(released_damage.sum())
         share = (released_plastic + released_damage) / 9.0
-        local = np.zeros((xg.shape[0], 4))
+        local = np.zeros((rows, 4))
         local[:, 3] = np.bincount(self.conn.ravel(), weights=np.repeat(share, 9),
-                                  minlength=xg.shape[0])
+                                  minlength=rows)
         # The forces at x with the new state, for the next step's first evaluation: U2 and
         # U1 scale by keep2 and keep1, and the flowing elements' shear was recomputed.
-        force = np.zeros((xg.shape[0], 3))
+        force = np.zeros((rows, 3))
         _scatter_scaled(self.conn, f_shear, f_tension, fcentre, keep2, keep1, force)
         local[:, :3] = force
         summed = self._reverse_add(local)
@@ -443,7 +451,7 @@ class ElementTerms:
         st.D[~found] = 1.0
         self.plastic_work, self.damage_energy = plastic_work, damage_energy
         self.max_tension = max_tension
-        self._cached = None
+        self._cached = self._evaluated = None
         self._drop_failed()
 
     def frame(self, x: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.int64], dict]:

@@ -162,3 +162,35 @@ def test_forces_left_by_the_inelastic_update_equal_recomputed_forces():
     assert after["plastic_work"] > before["plastic_work"]
     assert after["damage_energy"] > before["damage_energy"]
     assert worst < 1e-12
+
+
+def test_inelastic_update_reusing_the_evaluations_kinematics_equals_recomputing_them():
+    # Given two identical kick-drift-kick runs of blocks colliding at 2 km/s (plastic flow
+    # and failure), When one run's inelastic updates reuse the kinematics of the step's
+    # evaluation (at the same positions) and the other's recompute them,
+    # Then the two runs stay bit for bit the same through 30 steps, and the first did reuse.
+    comm = MPI.COMM_WORLD
+    doc = plate_scene()
+    doc["bodies"][1]["velocity"]["speed"] = "2 km/s"
+    reusing, recomputing = (set_up(comm, parse_scene(doc)) for _ in range(2))
+    reused = []
+    for sim, forget in ((reusing, False), (recomputing, True)):
+        terms = sim.model.elements
+        update = terms.inelastic_update
+
+        def wrapped(*args, terms=terms, update=update, forget=forget, **kwargs):
+            if forget:
+                terms._evaluated = None
+            else:
+                reused.append(terms._evaluated is not None)
+            return update(*args, **kwargs)
+
+        terms.inelastic_update = wrapped
+        sim.integrator.run_until(0.4)
+    for _ in range(30):
+        reusing.integrator.step()
+        recomputing.integrator.step()
+    assert all(reused) and len(reused) > 30
+    assert np.array_equal(reusing.integrator.state(), recomputing.integrator.state())
+    assert reusing.model.elements.totals() == recomputing.model.elements.totals()
+    assert recomputing.model.elements.totals()["plastic_work"] > 0
