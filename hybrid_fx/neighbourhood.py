@@ -3,8 +3,11 @@
 A :class:`Neighbourhood` keeps, for one rank, the static columns of its owned particles and
 of the halo copies it holds of other ranks' particles (the spatial halo of
 :mod:`hybrid_fx.halo`), and the pairs closer than the kernel reach plus a Verlet skin. It
-rebuilds both when some particle has moved more than half the skin since the last build
-(decided together by all ranks). Local arrays are owned rows first, then halo rows.
+rebuilds both when two particles may have moved more than the skin relative to each other
+since the last build (decided together by all ranks). That bound is the smaller of twice the
+largest displacement and the span of all displacements: a projectile flying at a plate at
+rest is rebuilt half as often as the largest displacement alone would ask. Local arrays are
+owned rows first, then halo rows.
 
 Collective methods are marked; the arrays themselves are local.
 """
@@ -45,7 +48,8 @@ class Neighbourhood:
                     float(particles.ref_rest.max(initial=0.0)))
         #: The largest interaction distance of any pair [cm] (global).
         self.kernel_reach = comm.allreduce(reach, op=MPI.MAX)
-        #: How far a particle may move before the lists are rebuilt (twice that) [cm].
+        #: How far two particles may move relative to each other before the lists are
+        #: rebuilt [cm].
         self.skin = SKIN_FRACTION * self.kernel_reach
         self.halo = SpatialHalo(comm, reach=self.kernel_reach + self.skin)
         self._x_built: npt.NDArray[np.float64] | None = None
@@ -76,8 +80,12 @@ class Neighbourhood:
             Whether it rebuilt.
         """
         if self._x_built is not None:
-            moved = state.max_displacement_squared(x, self._x_built)
-            if not self.comm.allreduce(moved, op=MPI.MAX) > (0.5 * self.skin) ** 2:
+            # The lists hold every pair within reach while no two particles have moved
+            # apart or together by more than the skin since they were built.
+            local, extent = np.empty(7), np.empty(7)
+            state.displacement_extent(x, self._x_built, local)
+            self.comm.Allreduce(local, extent, op=MPI.MAX)
+            if not state.relative_displacement_bound(extent) > self.skin:
                 return False
         self._rebuild(x)
         return True
