@@ -106,11 +106,9 @@ class Integrator:
         #: shortened to land on an output time).
         self.bound_counts: Counter[str] = Counter()
 
-    def _exact_heating(self, p_before: npt.NDArray[np.float64],
-                       y: npt.NDArray[np.float64], duration: float) -> None:
-        """Make a kick's viscous heating exact (the kick took p_before to y's p); collective."""
-        m = self.model.particles.mass[:, None]
-        v_mid = 0.5 * (p_before + y[:, 3:6]) / m
+    def _exact_heating(self, v_mid: npt.NDArray[np.float64], y: npt.NDArray[np.float64],
+                       duration: float) -> None:
+        """Make a kick's viscous heating exact (v_mid: its midpoint velocities); collective."""
         y[:, 6] += self.model.exact_viscous_heating(v_mid, duration)
 
     def _rhs(self, ts, t: float, x, f) -> None:

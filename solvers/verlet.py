@@ -20,9 +20,9 @@ element update corrects their element forces (:meth:`ParticleModel.after_step`).
 stores the state they were evaluated at (:attr:`KickDriftKick.evaluated`), and a restarted run
 evaluates there again, so that it takes the unbroken run's steps.
 
-After each kick a hook (the integrator's) replaces the kick's viscous heating, D dt/2 from
-the forces' own velocities, by the work the viscous impulses really did at the kick's
-midpoint velocities, which makes the viscous part of the energy balance exact
+After each kick a hook (the integrator's), given the kick's midpoint velocities, replaces the
+kick's viscous heating, D dt/2 from the forces' own velocities, by the work the viscous
+impulses really did at those velocities, which makes the viscous part of the energy balance exact
 (:meth:`ParticleModel.exact_viscous_heating`).
 """
 
@@ -32,6 +32,8 @@ from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
+
+from hybrid_fx.particles import state
 
 #: Stability interval of the scheme on the negative real axis (lambda dt < 1).
 RATE_INTERVAL = 1.0
@@ -44,12 +46,15 @@ class KickDriftKick:
         mass: Mass of each owned particle [g], one per block of the state.
         block: Entries per particle in the state (3 positions, 3 momenta, then others
             that are kicked like the momenta).
+        after_kick: Called after each kick as ``after_kick(v_mid, y, duration)``: the
+            kick's midpoint velocities (n, 3) [cm/us], the state it left (n, block), which
+            the hook may change in place, and the kick's duration [us].
     """
 
     def __init__(self, mass: npt.NDArray[np.float64], *, block: int,
                  after_kick: Callable[[npt.NDArray[np.float64], npt.NDArray[np.float64],
                                        float], None] | None = None):
-        self.mass = np.ascontiguousarray(mass)[:, None]
+        self.mass = np.ascontiguousarray(mass, dtype=np.float64)
         self.block = block
         self.after_kick = after_kick
         #: Rates (n, block) at the current state, from the last step's evaluation, or None
@@ -60,6 +65,7 @@ class KickDriftKick:
         self.evaluated: npt.NDArray[np.float64] | None = None
         self._pred = None
         self._f = None
+        self._v_mid: npt.NDArray[np.float64] | None = None  # the last kick's midpoint velocities
 
     def setUp(self, ts) -> None:  # noqa: N802  (PETSc's name)
         """Allocate the work vectors."""
@@ -90,11 +96,9 @@ class KickDriftKick:
         y = x.getArray().reshape(-1, self.block)
         half = 0.5 * dt
         self._kick(y, r, half)
-        y[:, :3] += dt * y[:, 3:6] / self.mass
         assert self._pred is not None
         pred = self._pred.getArray().reshape(-1, self.block)
-        pred[:] = y
-        pred[:, 3:] += half * r[:, 3:]
+        state.drift_and_predict(y, r, dt, self.mass, pred)
         r[:] = self._evaluate(ts, t + dt, self._pred)
         self.evaluated = pred.copy()
         self._kick(y, r, half)
@@ -103,8 +107,8 @@ class KickDriftKick:
     def _kick(self, y: npt.NDArray[np.float64], r: npt.NDArray[np.float64],
               duration: float) -> None:
         """P += duration F, X += duration dX/dt, then the after-kick hook; in place."""
-        p_before = y[:, 3:6].copy() if self.after_kick is not None else None
-        y[:, 3:] += duration * r[:, 3:]
+        if self._v_mid is None or self._v_mid.shape[0] != y.shape[0]:
+            self._v_mid = np.empty((y.shape[0], 3))
+        state.kick(y, r, duration, self.mass, self._v_mid)
         if self.after_kick is not None:
-            assert p_before is not None
-            self.after_kick(p_before, y, duration)
+            self.after_kick(self._v_mid, y, duration)

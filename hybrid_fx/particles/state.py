@@ -59,3 +59,36 @@ def velocities(y, mass, v):
         if s > worst:
             worst = s
     return worst
+
+
+@numba.njit(cache=True)
+def kick(y, rates, duration, mass, v_mid):
+    """y[:, 3:] += duration * rates[:, 3:] in place, and the kick's midpoint velocities.
+
+    ``v_mid`` (n, 3) [cm/us] receives (p_before + p_after) / 2m, the velocities at which
+    the kick's forces do exactly the kinetic-energy change it makes.
+    """
+    for i in range(y.shape[0]):
+        for c in range(3):
+            before = y[i, 3 + c]
+            after = before + duration * rates[i, 3 + c]
+            y[i, 3 + c] = after
+            v_mid[i, c] = 0.5 * (before + after) / mass[i]
+        for c in range(6, y.shape[1]):
+            y[i, c] += duration * rates[i, c]
+
+
+@numba.njit(cache=True)
+def drift_and_predict(y, rates, dt, mass, predicted):
+    """Drift y (c += dt p / m); ``predicted`` = y with p and X half-kicked by ``rates``.
+
+    The prediction is the state the next evaluation sees: the drifted positions with the
+    momenta and entropies of a further half kick (dt / 2) with the old rates.
+    """
+    half = 0.5 * dt
+    for i in range(y.shape[0]):
+        for c in range(3):
+            y[i, c] += dt * y[i, 3 + c] / mass[i]
+            predicted[i, c] = y[i, c]
+        for c in range(3, y.shape[1]):
+            predicted[i, c] = y[i, c] + half * rates[i, c]

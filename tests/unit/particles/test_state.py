@@ -39,3 +39,31 @@ def test_relative_displacement_bound_holds_and_is_tight_for_two_bodies():
     assert state.relative_displacement_bound(extent_of(np.full((10, 3), 0.7))) < 1e-12
     # Nothing to move.
     assert state.relative_displacement_bound(extent_of(np.zeros((0, 3)))) == 0.0
+
+
+def blocked_state(n, rng):
+    y = rng.normal(size=(n, 7))
+    return y, rng.normal(size=(n, 7)), rng.uniform(0.5, 2.0, size=n)
+
+
+def test_kick_adds_the_rates_to_momenta_and_entropy_and_gives_midpoint_velocities():
+    rng = np.random.default_rng(5)
+    y, r, m = blocked_state(30, rng)
+    before = y.copy()
+    v_mid = np.empty((30, 3))
+    state.kick(y, r, 0.3, m, v_mid)
+    assert np.array_equal(y[:, :3], before[:, :3])  # positions stay
+    assert np.allclose(y[:, 3:], before[:, 3:] + 0.3 * r[:, 3:], rtol=1e-15, atol=1e-15)
+    assert np.allclose(v_mid, 0.5 * (before[:, 3:6] + y[:, 3:6]) / m[:, None], rtol=1e-15)
+
+
+def test_drift_moves_positions_and_the_prediction_half_kicks_momenta_and_entropy():
+    rng = np.random.default_rng(6)
+    y, r, m = blocked_state(30, rng)
+    before = y.copy()
+    predicted = np.empty_like(y)
+    state.drift_and_predict(y, r, 0.4, m, predicted)
+    assert np.allclose(y[:, :3], before[:, :3] + 0.4 * before[:, 3:6] / m[:, None], rtol=1e-15)
+    assert np.array_equal(y[:, 3:], before[:, 3:])
+    assert np.array_equal(predicted[:, :3], y[:, :3])
+    assert np.allclose(predicted[:, 3:], y[:, 3:] + 0.2 * r[:, 3:], rtol=1e-15, atol=1e-15)
