@@ -113,6 +113,8 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass,
         ex, ey, ez, r = _separation(x, i, j)
         if r == 0.0:
             continue  # coincident particles: no line of centres, the pair force vanishes
+        if r >= reach:
+            continue  # in the lists' skin: no force, and no approach that counts (below)
         active = False
         dudr = 0.0
         if r0[p] > 0.0:
@@ -132,7 +134,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass,
         wy = v[i, 1] - v[j, 1]
         wz = v[i, 2] - v[j, 2]
         approach = (wx * ex + wy * ey + wz * ez) / r
-        if approach < 0.0 and r < reach:
+        if approach < 0.0:
             # Pairs within the reach count, touching or not, so that the step before first
             # contact is already short enough not to jump bodies into each other; not the
             # listed pairs beyond it, which depend on when the lists were built (a run
