@@ -39,55 +39,64 @@ def _cell_keys(x: npt.NDArray[np.float64], size: float) -> npt.NDArray[np.int64]
 
 @numba.njit(cache=True)
 def _pairs(x, cutoff, n_owned, capacity):
-    """Pairs closer than cutoff, cell by cell; returns (i, j, count) or count > capacity."""
+    """Pairs closer than cutoff, cell by cell; returns (i, j, count) or count > capacity.
+
+    Particles are sorted by cell key (z in the lowest bits), so the three cells of one
+    (x, y) column around a cell hold one contiguous run of the sorted particles: nine runs
+    per cell. Their start moves forward monotonically as the cells are walked in key order,
+    so nine pointers find them without a search. A pair is taken from its lower sorted
+    position only.
+    """
     n = x.shape[0]
     keys = _cell_keys(x, cutoff)
     order = np.argsort(keys)
     sk = keys[order]
-    # Occupied cells as runs of equal keys in the sorted order.
-    starts = np.empty(n + 1, np.int64)
-    ncell = 0
+    xs = np.empty((n, 3))
     for a in range(n):
-        if a == 0 or sk[a] != sk[a - 1]:
-            starts[ncell] = a
-            ncell += 1
-    starts[ncell] = n
+        for d in range(3):
+            xs[a, d] = x[order[a], d]
     c2 = cutoff * cutoff
-    mask = (1 << _BITS) - 1
     out_i = np.empty(capacity, np.int32)
     out_j = np.empty(capacity, np.int32)
     m = 0
-    for c in range(ncell):
-        a0, a1 = starts[c], starts[c + 1]
+    column = np.empty(9, np.int64)  # key offsets of the nine (x, y) columns
+    q = 0
+    for dx in range(-1, 2):
+        for dy in range(-1, 2):
+            column[q] = (dx << (2 * _BITS)) + (dy << _BITS)
+            q += 1
+    first = np.zeros(9, np.int64)  # per column: the first sorted particle not below it
+    a0 = 0
+    while a0 < n:
         k = sk[a0]
-        cx, cy, cz = (k >> (2 * _BITS)) & mask, (k >> _BITS) & mask, k & mask
-        for dx in range(-1, 2):
-            for dy in range(-1, 2):
-                for dz in range(-1, 2):
-                    nk = ((cx + dx) << (2 * _BITS)) | ((cy + dy) << _BITS) | (cz + dz)
-                    if nk < k:
-                        continue  # each pair of cells once, from the lower key
-                    b0 = np.searchsorted(sk, nk)
-                    if b0 >= n or sk[b0] != nk:
+        a1 = a0 + 1
+        while a1 < n and sk[a1] == k:
+            a1 += 1
+        for q in range(9):
+            lo, hi = k + column[q] - 1, k + column[q] + 1
+            b0 = first[q]
+            while b0 < n and sk[b0] < lo:
+                b0 += 1
+            first[q] = b0
+            b1 = b0
+            while b1 < n and sk[b1] <= hi:
+                b1 += 1
+            for a in range(a0, a1):
+                i = order[a]
+                for b in range(max(b0, a + 1), b1):
+                    j = order[b]
+                    if i >= n_owned and j >= n_owned:
                         continue
-                    b1 = b0
-                    while b1 < n and sk[b1] == nk:
-                        b1 += 1
-                    for a in range(a0, a1):
-                        i = order[a]
-                        for b in range(b0 if nk != k else a + 1, b1):
-                            j = order[b]
-                            if i >= n_owned and j >= n_owned:
-                                continue
-                            r2 = 0.0
-                            for d in range(3):
-                                s = x[i, d] - x[j, d]
-                                r2 += s * s
-                            if r2 < c2:
-                                if m < capacity:
-                                    out_i[m] = min(i, j)
-                                    out_j[m] = max(i, j)
-                                m += 1
+                    r2 = 0.0
+                    for d in range(3):
+                        s = xs[a, d] - xs[b, d]
+                        r2 += s * s
+                    if r2 < c2:
+                        if m < capacity:
+                            out_i[m] = min(i, j)
+                            out_j[m] = max(i, j)
+                        m += 1
+        a0 = a1
     return out_i, out_j, m
 
 
