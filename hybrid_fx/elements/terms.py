@@ -175,17 +175,23 @@ class ElementTerms:
 
     @property
     def size_local(self) -> int:
-        """Number of owned strength elements still carried (failed ones are dropped)."""
+        """Owned strength elements carried: the intact and the failed not yet dropped."""
         return int(self.cells.size)
 
-    def _drop_failed(self) -> None:
+    #: Failed elements are dropped once they are this fraction of the carried ones: each
+    #: drop copies every per-element array, which cost 5% of a step when done every step.
+    DROP_FRACTION = 0.125
+
+    def _drop_failed(self, *, now: bool = False) -> None:
         """Forget the failed elements: fully failed regions then cost no element work.
 
         A failed element never carries force again and is not written (the output shows
-        intact material), so its rows leave every per-element array; local.
+        intact material), so its rows leave every per-element array once enough have failed
+        (``now``: whatever their number); local.
         """
         keep = self.state.active
-        if keep.all():
+        failed = keep.size - int(np.count_nonzero(keep))
+        if failed == 0 or (not now and failed < self.DROP_FRACTION * keep.size):
             return
         self.num_dropped += int(np.count_nonzero(~keep))
         for name in ("cells", "conn", "B", "V0", "V0p", "mu", "kappa", "law", "h",
@@ -284,19 +290,22 @@ class ElementTerms:
     # -- once per step ------------------------------------------------------------------
     def strain_rate(self, x: npt.NDArray[np.float64], v: npt.NDArray[np.float64]
                     ) -> npt.NDArray[np.float64]:
-        """Effective strain rate sqrt(2/3 D':D') per element [1/us]; collective.
+        """Effective strain rate sqrt(2/3 D':D') per element [1/us] (0 if failed); collective.
 
         D is the symmetric part of the velocity gradient L = (sum_k v_k (x) B_k) F^-1 at the
         centroid, D' its deviator.
         """
         xg, vg = self._ghosted(x), self._ghosted(v)
-        xe, ve = xg[self.conn[:, :8]], vg[self.conn[:, :8]]
-        f = np.einsum("eki,ekj->eij", xe, self.B)
-        fdot = np.einsum("eki,ekj->eij", ve, self.B)
+        intact = self.state.active  # a failed element's F may be singular: rate 0
+        conn = self.conn[intact, :8]
+        f = np.einsum("eki,ekj->eij", xg[conn], self.B[intact])
+        fdot = np.einsum("eki,ekj->eij", vg[conn], self.B[intact])
         L = fdot @ np.linalg.inv(f)
         D = 0.5 * (L + np.swapaxes(L, 1, 2))
         dev = D - np.trace(D, axis1=1, axis2=2)[:, None, None] * np.eye(3) / 3.0
-        return np.sqrt(2.0 / 3.0 * np.einsum("eij,eij->e", dev, dev))
+        rate = np.zeros(self.size_local)
+        rate[intact] = np.sqrt(2.0 / 3.0 * np.einsum("eij,eij->e", dev, dev))
+        return rate
 
     def first_non_finite(self) -> str:
         """The first owned element with a non-finite internal state, as text ("" if none).
@@ -452,7 +461,7 @@ class ElementTerms:
         self.plastic_work, self.damage_energy = plastic_work, damage_energy
         self.max_tension = max_tension
         self._cached = self._evaluated = None
-        self._drop_failed()
+        self._drop_failed(now=True)
 
     def frame(self, x: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.int64], dict]:
         """Keys and output fields of the intact elements at positions x; collective.

@@ -245,9 +245,10 @@ def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 
     integ.x.getArray()[:] = y.ravel()
     integ.run_until(end_time)
     # Each element's historical peak tensile pressure (the state eq 24 reads), so the
-    # measurement costs no evaluation of its own; failed elements are no longer carried.
+    # measurement costs no evaluation of its own; of the intact elements only.
     centre = ps.x[terms.conn[:, 8]]
-    column = (np.abs(centre[:, 0]) < 0.15) & (np.abs(centre[:, 1]) < 0.15)
+    column = ((np.abs(centre[:, 0]) < 0.15) & (np.abs(centre[:, 1]) < 0.15)
+              & terms.state.active)
     peak = float(terms.state.p_max[column].max(initial=0.0))
     up = 0.5 * speed_m_s * 1e-4
     al = ALUMINIUM

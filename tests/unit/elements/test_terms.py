@@ -77,10 +77,14 @@ def test_failed_elements_release_their_energy_to_entropy():
     sim.integrator.run_until(1.0)
     totals = sim.model.elements.totals()
     terms = sim.model.elements
-    # Failed elements are dropped: what is still carried is intact, and nothing was lost.
+    # Failed elements are dropped once they are an eighth of those carried, and nothing
+    # was lost: the intact ones carried are the elements less the failed ones.
     assert totals["failed_elements"] > 0 and totals["damage_energy"] > 0
-    assert np.all(terms.state.active)
-    assert comm.allreduce(terms.size_local) == totals["elements"] - totals["failed_elements"]
+    assert comm.allreduce(terms.num_dropped) > 0
+    carried_failed = terms.size_local - int(np.count_nonzero(terms.state.active))
+    assert carried_failed < terms.DROP_FRACTION * terms.size_local
+    intact = comm.allreduce(int(np.count_nonzero(terms.state.active)))
+    assert intact == totals["elements"] - totals["failed_elements"]
 
 
 @pytest.mark.parametrize("law", ["steps", "rate", "limit"])
