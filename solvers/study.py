@@ -30,7 +30,7 @@ from typing import Any
 
 from hybrid_fx.scene import SceneError, parse_scene
 from hybrid_fx.solvers.cli import EXIT_DIVERGED
-from hybrid_fx.threads import available_cores, threads_per_rank
+from hybrid_fx.threads import threads_per_rank
 from hybrid_fx.units import Dimension, UnitError, parse_quantity, to_unit
 
 log = logging.getLogger("hybrid_fx")
@@ -576,8 +576,7 @@ def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | No
     """
     study = load_study(path, out=out, jobs=jobs)
     if runner is None:
-        runner = functools.partial(subprocess_runner,
-                                   cores=threads_per_rank(study.jobs, available_cores()))
+        runner = functools.partial(subprocess_runner, cores=threads_per_rank(study.jobs))
     study.out.mkdir(parents=True, exist_ok=True)
     pool = ThreadPoolExecutor(max_workers=study.jobs)
     try:

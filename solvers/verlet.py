@@ -71,6 +71,7 @@ class KickDriftKick:
         """Allocate the work vectors."""
         x = ts.getSolution()
         self._pred, self._f = x.duplicate(), x.duplicate()
+        self._v_mid = np.empty((x.getLocalSize() // self.block, 3))
 
     def reset(self, ts) -> None:
         """Forget the rates (a new initial state)."""
@@ -107,8 +108,7 @@ class KickDriftKick:
     def _kick(self, y: npt.NDArray[np.float64], r: npt.NDArray[np.float64],
               duration: float) -> None:
         """P += duration F, X += duration dX/dt, then the after-kick hook; in place."""
-        if self._v_mid is None or self._v_mid.shape[0] != y.shape[0]:
-            self._v_mid = np.empty((y.shape[0], 3))
+        assert self._v_mid is not None
         state.kick(y, r, duration, self.mass, self._v_mid)
         if self.after_kick is not None:
             self.after_kick(self._v_mid, y, duration)

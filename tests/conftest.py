@@ -60,4 +60,3 @@ def one_and_three_threads(range_pass, threads_pass, count, args, outputs):
     range_pass(0, count, *args, *one)
     threads_pass(3, *args, *three)
     return one, three
-

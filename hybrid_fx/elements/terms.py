@@ -163,13 +163,15 @@ class ElementTerms:
         self.num_dropped = 0
         self._xv = create_vector([(particles.index_map, 3)])
         self._f = create_vector([(particles.index_map, 4)])
+        #: Rows of the ghosted vectors' local form: owned particles, then their ghosts.
+        self._local_rows = particles.index_map.size_local + particles.index_map.num_ghosts
         self.temperature = np.full(self.cells.size, 0.298)  # element mean theta [kK]
         self.energy_local = 0.0
         #: (owned x, owned forces, energy_local) after the last inelastic update.
         self._cached: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float] | None = None
-        #: (owned x, ghost row count, the split kinematics) of the last evaluation at
-        #: positions its inelastic update may meet again (kick-drift-kick's end of step).
-        self._evaluated: tuple[npt.NDArray[np.float64], int, tuple] | None = None
+        #: (owned x, the split kinematics) of the last evaluation at positions its
+        #: inelastic update may meet again (kick-drift-kick's end of step).
+        self._evaluated: tuple[npt.NDArray[np.float64], tuple] | None = None
         self.plastic_work = 0.0
         self.damage_energy = 0.0
 
@@ -193,7 +195,7 @@ class ElementTerms:
         failed = keep.size - int(np.count_nonzero(keep))
         if failed == 0 or (not now and failed < self.DROP_FRACTION * keep.size):
             return
-        self.num_dropped += int(np.count_nonzero(~keep))
+        self.num_dropped += failed
         for name in ("cells", "conn", "B", "V0", "V0p", "mu", "kappa", "law", "h",
                      "temperature"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
@@ -261,10 +263,10 @@ class ElementTerms:
         kin = self._kinematics(xg)
         e1, e2, f_shear, f_tension, fcentre, _, _ = kin
         # Kept for the inelastic update, which in kick-drift-kick comes at these positions.
-        self._evaluated = (x.copy(), xg.shape[0], kin)
+        self._evaluated = (x.copy(), kin)
         self.energy_local = float(e1.sum() + e2.sum())
-        local = np.zeros((xg.shape[0], 4))
-        force = np.zeros((xg.shape[0], 3))
+        local = np.zeros((self._local_rows, 4))
+        force = np.zeros((self._local_rows, 3))
         ones = np.ones(self.size_local)
         _scatter_scaled(self.conn, f_shear, f_tension, fcentre, ones, ones, force)
         local[:, :3] = force
@@ -346,10 +348,9 @@ class ElementTerms:
             # The step's evaluation was here, with this element state: its kinematics hold
             # (and its corner buffer, which the flow's shear recomputation below reads).
             assert self._evaluated is not None
-            _, rows, kin = self._evaluated
+            kin = self._evaluated[1]
         else:
-            xg = self._ghosted(x)
-            rows, kin = xg.shape[0], self._kinematics(xg)
+            kin = self._kinematics(self._ghosted(x))
         self._evaluated = None  # the state changes below
         thg = self._ghosted(np.repeat(theta[:, None], 3, axis=1))[:, 0]
         e1, e2_before, f_shear, f_tension, fcentre, S, J = kin
@@ -418,6 +419,7 @@ class ElementTerms:
         self.plastic_work += float(released_plastic.sum())
         self.damage_energy += float(released_damage.sum())
         share = (released_plastic + released_damage) / 9.0
+        rows = self._local_rows
         local = np.zeros((rows, 4))
         local[:, 3] = np.bincount(self.conn.ravel(), weights=np.repeat(share, 9),
                                   minlength=rows)

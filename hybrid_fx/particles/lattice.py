@@ -18,10 +18,14 @@ reference pairs across ranks and to order output.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
+
+if TYPE_CHECKING:
+    from dolfinx.common import IndexMap
 
 CORNER, CENTRE = 0, 1
 
@@ -64,7 +68,7 @@ class ParticleSet:
     material: npt.NDArray[np.int32]
     body: npt.NDArray[np.int32]
     num_vertices_owned: int
-    index_map: object
+    index_map: IndexMap
     cell_particles: npt.NDArray[np.int32]
     cell_x0: npt.NDArray[np.float64]
     cell_body: npt.NDArray[np.int32]
