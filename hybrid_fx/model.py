@@ -123,6 +123,10 @@ class ParticleModel:
         #: docs/stability.md).
         self.bounds = StepBounds()
         self.fields: Fields | None = None
+        #: Each owned particle's wave and viscous-rate bounds [us] at the last evaluation
+        #: (:func:`hybrid_fx.particles.kernels.particle_step_bounds`).
+        self.particle_wave = np.full(particles.size_local, np.inf)
+        self.particle_rate = np.full(particles.size_local, np.inf)
         #: The last evaluation's viscous record (for exact heating in kick-drift-kick).
         self.viscous: ViscousRecord | None = None
         #: Element forces on the owned particles in the last evaluation (n, 3).
@@ -314,10 +318,12 @@ class ParticleModel:
         self.fields = Fields(rho_o, p, theta, c, u)
         # Elements add the shear wave speed: c^2 + 4/3 mu / rho0.
         c_wave = np.sqrt(c * c + self._shear_c2) if self.elements is not None else c
-        wave, rate = kernels.stable_step(self.particles.h, self.particles.rho0, rho_o, c_wave,
-                                         closing, damping, n)
+        wave, rate = self.particle_wave, self.particle_rate
+        kernels.particle_step_bounds(self.particles.h, self.particles.rho0, rho_o, c_wave,
+                                     closing, damping, wave, rate)
         travel = 0.5 * nb.skin / np.sqrt(vmax2) if vmax2 > 0.0 else np.inf
-        self.bounds.tighten(wave=wave, rate=rate, travel=travel)
+        self.bounds.tighten(wave=float(wave.min(initial=np.inf)),
+                            rate=float(rate.min(initial=np.inf)), travel=travel)
         if not self.first_bad_field:
             self.first_bad_field = diagnostics.first_bad_field(
                 t, y, self.particles, {"density": rho_o, "pressure": p, "temperature": theta,

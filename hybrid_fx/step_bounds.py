@@ -84,3 +84,12 @@ class StepPolicy:
                       b.travel)
         k = int(np.argmin(candidates))
         return float(candidates[k]), NAMES[k]
+
+    def particle_steps(self, wave: np.ndarray, rate: np.ndarray) -> np.ndarray:
+        """Each particle's own step [us] from its wave and rate bounds [us]; local.
+
+        The per-particle form of :meth:`step` without the travel bound, which is the whole
+        run's (a fast body's skin travel bounds the finest step, not a particle's bin).
+        """
+        return np.minimum(self.cfl * np.asarray(wave),
+                          self.viscous_safety * self.rate_interval * np.asarray(rate))

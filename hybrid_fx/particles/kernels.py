@@ -294,24 +294,19 @@ def _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def stable_step(h, rho0, rho, c, closing, damping, n_owned):
-    """The wave and viscous-rate step bounds over owned particles [us]; local.
+def particle_step_bounds(h, rho0, rho, c, closing, damping, wave, rate):
+    """Each owned particle's wave and viscous-rate step bounds [us]; local.
 
-    Returns (wave, rate): min over particles of l_i / (c_i + 2 w_i), with the compressed
-    spacing l_i = h_i (rho0_i/rho_i)^(1/3), the sound speed c_i and the fastest approach
-    w_i of a listed neighbour; and 1 / (2 max_i damping_i), the Gershgorin bound on the
-    inverse of the viscosity's largest rate (:mod:`hybrid_fx.step_bounds`).
+    Fills ``wave`` and ``rate`` (one per owned particle, their length sets how many):
+    wave_i = l_i / (c_i + 2 w_i), with the compressed spacing l_i = h_i (rho0_i/rho_i)^(1/3),
+    the sound speed c_i and the fastest approach w_i of a listed neighbour; and
+    rate_i = 1 / (2 damping_i), row i of the Gershgorin bound on the inverse of the
+    viscosity's largest rate (:mod:`hybrid_fx.step_bounds`). Either is inf where nothing
+    bounds it. Their minima are the global step's bounds; per particle they are what step
+    bins would be assigned from.
     """
-    wave = np.inf
-    worst = 0.0
-    for i in range(n_owned):
+    for i in range(wave.shape[0]):
         ell = h[i] * (rho0[i] / rho[i]) ** (1.0 / 3.0)
         ceff = c[i] + CLOSING_WEIGHT * closing[i]
-        if ceff > 0.0:
-            t = ell / ceff
-            if t < wave:
-                wave = t
-        if damping[i] > worst:
-            worst = damping[i]
-    rate = 1.0 / (2.0 * worst) if worst > 0.0 else np.inf
-    return wave, rate
+        wave[i] = ell / ceff if ceff > 0.0 else np.inf
+        rate[i] = 1.0 / (2.0 * damping[i]) if damping[i] > 0.0 else np.inf
