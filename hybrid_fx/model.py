@@ -424,13 +424,14 @@ class ParticleModel:
         assert self.fields is not None
         released = self.elements.inelastic_update(
             np.ascontiguousarray(y[:, :3]), self.fields.temperature, dt,
-            v=y[:, 3:6] / self.particles.mass[:, None])
+            v=(y[:, 3:6] / self.particles.mass[:, None] if self.elements.rate_dependent
+               else None))
         bad = self.comm.allreduce(self.elements.first_non_finite(), op=MPI.MAX)
         if bad:
             raise NumericalBlowUp(f"non-finite {bad} at t = {t:.6g} us")
         if rates is not None and self.element_force is not None:
             new = self.elements.updated_forces
-            rates[:, 3:6] += new - self.element_force
+            state.add_force_change(rates, new, self.element_force)
             self.element_force = new
         m = self.particles.mass
         theta = self.fields.temperature

@@ -253,8 +253,24 @@ def mean_tensile_pressure(
     Returns:
         (n,) tensile pressure [Mbar], >= 0.
     """
-    J = np.asarray(J, dtype=np.float64)
-    V0p = np.asarray(V0p, dtype=np.float64)
-    stretch = np.maximum(J - 1.0, 0.0)
-    mean = (V0p * stretch).sum(axis=-1) / V0p.sum(axis=-1)
-    return (1.0 - np.asarray(D, np.float64)) * np.asarray(kappa, np.float64) * mean
+    J = np.ascontiguousarray(J, dtype=np.float64)
+    V0p = np.ascontiguousarray(V0p, dtype=np.float64)
+    kappa = np.broadcast_to(np.asarray(kappa, np.float64), J.shape[:1])
+    D = np.broadcast_to(np.asarray(D, np.float64), J.shape[:1])
+    out = np.empty(J.shape[0])
+    _mean_tensile_pressure(J, V0p, kappa, D, out)
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _mean_tensile_pressure(J, V0p, kappa, D, out):
+    for e in range(J.shape[0]):
+        weighted = 0.0
+        volume = 0.0
+        for k in range(J.shape[1]):
+            stretch = J[e, k] - 1.0
+            if stretch < 0.0:  # (a NaN stays NaN, as with np.maximum)
+                stretch = 0.0
+            weighted += V0p[e, k] * stretch
+            volume += V0p[e, k]
+        out[e] = (1.0 - D[e]) * kappa[e] * (weighted / volume)

@@ -51,18 +51,25 @@ def _gather_corners(xg, conn, x, xc):
 
 
 @numba.njit(cache=True)
-def _scatter_scaled(conn, f_shear, f_tension, fcentre, keep2, keep1, out):
-    """out[corner] += keep2 f_shear + keep1 f_tension, out[centre] += keep1 fcentre; local.
+def _scatter_scaled(conn, f_shear, f_tension, fcentre, keep2, keep1, share, out):
+    """Element forces and shares onto the particle rows of out (m, 4); local.
 
-    The element forces after a damage increment at fixed positions: U2 scales by keep2 and
-    U1 by keep1, so their gradients do too.
+    out[corner, :3] += keep2 f_shear + keep1 f_tension, out[centre, :3] += keep1 fcentre: the
+    element forces after a damage increment at fixed positions (U2 scales by keep2 and U1 by
+    keep1, so their gradients do too). out[p, 3] += share[e] for each of the element's 9
+    particles, in element order (as ``np.bincount`` sums), unless share is empty.
     """
+    with_share = share.shape[0] > 0
     for e in range(conn.shape[0]):
         for k in range(8):
             for c in range(3):
                 out[conn[e, k], c] += keep2[e] * f_shear[e, k, c] + keep1[e] * f_tension[e, k, c]
         for c in range(3):
             out[conn[e, 8], c] += keep1[e] * fcentre[e, c]
+    if with_share:
+        for e in range(conn.shape[0]):
+            for k in range(9):
+                out[conn[e, k], 3] += share[e]
 
 
 @numba.njit(cache=True)
@@ -266,10 +273,8 @@ class ElementTerms:
         self._evaluated = (x.copy(), kin)
         self.energy_local = float(e1.sum() + e2.sum())
         local = np.zeros((self._local_rows, 4))
-        force = np.zeros((self._local_rows, 3))
         ones = np.ones(self.size_local)
-        _scatter_scaled(self.conn, f_shear, f_tension, fcentre, ones, ones, force)
-        local[:, :3] = force
+        _scatter_scaled(self.conn, f_shear, f_tension, fcentre, ones, ones, np.empty(0), local)
         return self._reverse_add(local)[:, :3]
 
     def _same_positions(self, x: npt.NDArray[np.float64], kept: tuple | None) -> bool:
@@ -419,15 +424,10 @@ class ElementTerms:
         self.plastic_work += float(released_plastic.sum())
         self.damage_energy += float(released_damage.sum())
         share = (released_plastic + released_damage) / 9.0
-        rows = self._local_rows
-        local = np.zeros((rows, 4))
-        local[:, 3] = np.bincount(self.conn.ravel(), weights=np.repeat(share, 9),
-                                  minlength=rows)
         # The forces at x with the new state, for the next step's first evaluation: U2 and
         # U1 scale by keep2 and keep1, and the flowing elements' shear was recomputed.
-        force = np.zeros((rows, 3))
-        _scatter_scaled(self.conn, f_shear, f_tension, fcentre, keep2, keep1, force)
-        local[:, :3] = force
+        local = np.zeros((self._local_rows, 4))
+        _scatter_scaled(self.conn, f_shear, f_tension, fcentre, keep2, keep1, share, local)
         summed = self._reverse_add(local)
         self._cached = (x.copy(), np.ascontiguousarray(summed[:, :3]),
                         float((keep2 * e2).sum() + (keep1 * e1).sum()))

@@ -92,3 +92,11 @@ def drift_and_predict(y, rates, dt, mass, predicted):
             predicted[i, c] = y[i, c]
         for c in range(3, y.shape[1]):
             predicted[i, c] = y[i, c] + half * rates[i, c]
+
+
+@numba.njit(cache=True)
+def add_force_change(r, new, old):
+    """r[:, 3:6] += new - old for rates r (n, block) and forces new, old (n, 3); in place."""
+    for i in range(r.shape[0]):
+        for c in range(3):
+            r[i, 3 + c] += new[i, c] - old[i, c]

@@ -122,6 +122,17 @@ def test_uniform_dilation_energy_is_analytic(lam):
     np.testing.assert_allclose(P, 0.75 * KAPPA * (lam**3 - 1), rtol=1e-12)
 
 
+def test_mean_tensile_pressure_is_the_formula_to_the_bit():
+    rng = np.random.default_rng(11)
+    J = rng.uniform(0.7, 1.4, (500, 6))
+    J[0, 2] = np.nan
+    V0p, kappa, D = rng.uniform(0.1, 1.0, (500, 6)), rng.uniform(0.5, 0.8, 500), rng.random(500)
+    mean = (V0p * np.maximum(J - 1.0, 0.0)).sum(axis=-1) / V0p.sum(axis=-1)
+    P = py.mean_tensile_pressure(J=J, V0p=V0p, kappa=kappa, D=D)
+    np.testing.assert_array_equal(P, (1.0 - D) * kappa * mean)
+    assert np.isnan(P[0]) and np.all(P[1:] >= 0.0)
+
+
 def test_compression_and_rigid_motion_carry_no_tension():
     X0 = distorted(5, seed=6)
     Xc = X0.mean(axis=1)

@@ -67,3 +67,13 @@ def test_drift_moves_positions_and_the_prediction_half_kicks_momenta_and_entropy
     assert np.array_equal(y[:, 3:], before[:, 3:])
     assert np.array_equal(predicted[:, :3], y[:, :3])
     assert np.allclose(predicted[:, 3:], y[:, 3:] + 0.2 * r[:, 3:], rtol=1e-15, atol=1e-15)
+
+
+def test_force_change_updates_only_the_momentum_rates():
+    rng = np.random.default_rng(8)
+    _, r, _ = blocked_state(30, rng)
+    new, old = rng.standard_normal((30, 3)), rng.standard_normal((30, 3))
+    expected = r.copy()
+    expected[:, 3:6] += new - old
+    state.add_force_change(r, new, old)
+    assert np.array_equal(r, expected)
