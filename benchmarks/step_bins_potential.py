@@ -1,8 +1,8 @@
 """What power-of-two step bins per particle would save on Piekutowski's shot (one rank).
 
-Runs the shot with today's global step and, every few steps, assigns each particle the bin
-its own stable step allows (:mod:`hybrid_fx.step_bins`, the neighbour limiter included). It
-prints, per finest step on average:
+Runs the shot (or any scene file, ``--scene``) with today's global step and, every few
+steps, assigns each particle the bin its own stable step allows (:mod:`hybrid_fx.step_bins`,
+the neighbour limiter included). It prints, per finest step on average:
 
 * ``updates``: the particle updates bins would do over those of the global step (the
   particles' force sums and kicks);
@@ -14,6 +14,7 @@ the particles (pair forces, density, elements) shrinks at most by those factors,
 step count stays the global one's. Run from the repository root:
 
     .venv/bin/python benchmarks/step_bins_potential.py --end-time 8 --json out.json
+    .venv/bin/python benchmarks/step_bins_potential.py --scene demos/iscl_case1.toml --end-time 15
 
 Units: cell size in mm, times in us.
 """
@@ -44,7 +45,8 @@ def densities_needed(pi: np.ndarray, pj: np.ndarray, bins: np.ndarray) -> float:
 def main() -> None:
     """Run the shot and print the bins' update and density fractions."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cell-size", type=float, default=0.5, help="cell size [mm]")
+    ap.add_argument("--scene", type=Path, help="a scene file instead of the shot")
+    ap.add_argument("--cell-size", type=float, default=0.5, help="the shot's cell size [mm]")
     ap.add_argument("--end-time", type=float, default=8.0, help="end time [us]")
     ap.add_argument("--max-level", type=int, default=6, help="largest bin [-]")
     ap.add_argument("--every", type=int, default=10, help="sample every this many steps")
@@ -62,8 +64,8 @@ def main() -> None:
     if MPI.COMM_WORLD.size != 1:
         raise SystemExit("step_bins_potential.py runs on one rank (the limiter here is local)")
     folder = Path(tempfile.mkdtemp(prefix="hfx_bins_"))
-    scene = load_scene(shot_scene_file(folder, cell_size=f"{args.cell_size} mm",
-                                       end_time=f"{args.end_time} us"))
+    scene = load_scene(args.scene or shot_scene_file(folder, cell_size=f"{args.cell_size} mm",
+                                                     end_time=f"{args.end_time} us"))
     sim = set_up(MPI.COMM_WORLD, scene)
     model, integ = sim.model, sim.integrator
     samples = []
