@@ -332,10 +332,8 @@ class ParticleModel:
         self.evaluations += 1
         if out is None:
             out = np.empty_like(y)
-        out[:, :3] = v
-        out[:, 3:6] = force[:n]
-        theta_s = theta / np.maximum(y[:, 6], _X_MIN)
-        out[:, 6] = (diss[:n] - heat[:n]) / (m * self.cv * theta_s)
+        theta_s = np.empty(n)
+        state.pack_rates(v, force, diss, heat, m, self.cv, theta, y, _X_MIN, out, theta_s)
         self.viscous = ViscousRecord(visc_coef, vl, diss[:n], theta_s)
         return out
 

@@ -100,3 +100,22 @@ def add_force_change(r, new, old):
     for i in range(r.shape[0]):
         for c in range(3):
             r[i, 3 + c] += new[i, c] - old[i, c]
+
+
+@numba.njit(cache=True)
+def pack_rates(v, force, diss, heat, mass, cv, theta, y, x_min, out, theta_s):
+    """The rates (n, 7) of eq 31 from an evaluation's per-particle sums; in place.
+
+    For the n = out.shape[0] owned rows: out[:, :3] = v, out[:, 3:6] = force and
+    out[:, 6] = (diss - heat) / (m c_v theta_s), the entropy variable's rate, with the
+    temperature per unit X theta_s = theta / max(X, x_min) (X = y[:, 6]), also written.
+    """
+    for i in range(out.shape[0]):
+        for c in range(3):
+            out[i, c] = v[i, c]
+            out[i, 3 + c] = force[i, c]
+        x = y[i, 6]
+        if x < x_min:  # (a NaN stays NaN, as with np.maximum)
+            x = x_min
+        theta_s[i] = theta[i] / x
+        out[i, 6] = (diss[i] - heat[i]) / (mass[i] * cv[i] * theta_s[i])

@@ -77,3 +77,19 @@ def test_force_change_updates_only_the_momentum_rates():
     expected[:, 3:6] += new - old
     state.add_force_change(r, new, old)
     assert np.array_equal(r, expected)
+
+
+def test_packed_rates_are_the_formulas_to_the_bit():
+    rng = np.random.default_rng(9)
+    n, halo = 30, 4
+    y, _, m = blocked_state(n, rng)
+    y[0, 6] = 0.0  # below the floor: theta_s from the floor
+    v, force = rng.standard_normal((n, 3)), rng.standard_normal((n + halo, 3))
+    diss, heat = rng.random(n + halo), rng.random(n + halo)
+    cv, theta = rng.uniform(0.5, 1.0, n), rng.uniform(0.3, 3.0, n)
+    out, theta_s = np.empty((n, 7)), np.empty(n)
+    state.pack_rates(v, force, diss, heat, m, cv, theta, y, 1e-300, out, theta_s)
+    expected_s = theta / np.maximum(y[:, 6], 1e-300)
+    assert np.array_equal(theta_s, expected_s)
+    assert np.array_equal(out[:, :3], v) and np.array_equal(out[:, 3:6], force[:n])
+    assert np.array_equal(out[:, 6], (diss[:n] - heat[:n]) / (m * cv * expected_s))
