@@ -152,22 +152,37 @@ def _combinations(ranks: list[int], threads: list[int]) -> list[tuple[int, int]]
     return [(r, t) for r in ranks for t in threads if r * t <= cores]
 
 
+def fastest(runs: list[dict]) -> dict:
+    """The run with the highest throughput, with every run's throughput beside it.
+
+    A shared machine only ever slows a run down, so the fastest of a few is the one the
+    code's own cost set; the spread says how noisy the machine was.
+    """
+    best = max(runs, key=lambda r: r["particle_steps_per_s"])
+    return {**best, "repeats": len(runs),
+            "particle_steps_per_s_runs": [r["particle_steps_per_s"] for r in runs]}
+
+
 def measure(*, particles: int, steps: int, ranks: list[int], threads: list[int],
-            models: list[str]) -> dict:
-    """Run the worker for each model, rank and thread count, and collect its figures."""
+            models: list[str], repeats: int = 1) -> dict:
+    """Run the worker ``repeats`` times for each model, rank and thread count; the fastest."""
     rows = []
     for model, (r, t) in ((m, c) for m in models for c in _combinations(ranks, threads)):
         cmd = [_mpirun(), "-n", str(r), sys.executable, "-m", "hybrid_fx.solvers.cli", "bench",
                "--worker", "--particles", str(particles), "--steps", str(steps),
                "--model", model]
-        done = subprocess.run(cmd, capture_output=True, text=True, check=False,
-                              env={**os.environ, "NUMBA_NUM_THREADS": str(t)})
-        if done.returncode != 0:
-            raise RuntimeError(f"bench worker on {r} rank(s) x {t} thread(s) failed:\n"
-                               f"{done.stderr[-2000:]}")
-        rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
+        runs = []
+        for _ in range(repeats):
+            done = subprocess.run(cmd, capture_output=True, text=True, check=False,
+                                  env={**os.environ, "NUMBA_NUM_THREADS": str(t)})
+            if done.returncode != 0:
+                raise RuntimeError(f"bench worker on {r} rank(s) x {t} thread(s) failed:\n"
+                                   f"{done.stderr[-2000:]}")
+            runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
+        rows.append(fastest(runs))
     return {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]},
             "command": f"hybrid-fx bench --particles {particles} --steps {steps} "
+                       f"--repeats {repeats} "
                        f"--model {','.join(models)} --ranks {','.join(map(str, ranks))} "
                        f"--threads {','.join(map(str, threads))}",
             "results": rows}
@@ -203,14 +218,16 @@ def shot(*, cell_size: str, end_time: str, ranks: int, threads: int) -> dict:
 def table(results: dict) -> str:
     """A plain-text table of :func:`measure`'s results (and the shot's, if there)."""
     lines = [f"{'model':>9} {'ranks':>5} {'threads':>7} {'particles':>9} {'steps':>5} "
-             f"{'wall s':>7} {'p-steps/s':>11} {'per core':>11} {'B/particle':>10} {'halo':>7}"]
+             f"{'wall s':>7} {'p-steps/s':>11} {'per core':>11} {'B/particle':>10} {'halo':>7}"
+             f" {'slowest run':>11}"]
     for r in results["results"]:
         lines.append(f"{r['model']:>9} {r['ranks']:>5} {r['threads']:>7} {r['particles']:>9} "
                      f"{r['steps']:>5} "
                      f"{r['wall_s']:>7.2f} "
                      f"{r['particle_steps_per_s']:>11.3e} "
                      f"{r['particle_steps_per_s_per_core']:>11.3e} "
-                     f"{r['memory_bytes_per_particle']:>10.0f} {r['halo_particles_max']:>7}")
+                     f"{r['memory_bytes_per_particle']:>10.0f} {r['halo_particles_max']:>7}"
+                     f" {min(r.get('particle_steps_per_s_runs', [float('nan')])):>11.3e}")
     if "shot" in results:
         r = results["shot"]
         lines.append(f"shot (Piekutowski, {r['cell_size']} cells, {r['particles']} particles, "

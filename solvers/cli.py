@@ -67,6 +67,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--threads", default="1,2",
                    help="threads per rank to measure (default 1,2; only combinations that "
                         "fit the cores run)")
+    b.add_argument("--repeats", type=int, default=3, metavar="N",
+                   help="runs of each lattice combination; the fastest is reported, with the "
+                        "spread (default 3)")
     b.add_argument("--shot-cell-size", default="0.5 mm", metavar="L",
                    help="cell size of the Piekutowski shot (default 0.5 mm, ~40k particles)")
     b.add_argument("--shot-end-time", default="8 us", metavar="T",
@@ -189,6 +192,10 @@ def _bench(args: argparse.Namespace) -> int:
     if args.worker:
         return bench.worker(particles=args.particles, steps=args.steps,
                             strength=models == ["hybrid"])
+    if args.repeats < 1:
+        print(f"hybrid-fx: error: --repeats: expected an integer >= 1, given {args.repeats}",
+              file=sys.stderr)
+        return EXIT_USER_ERROR
     try:
         ranks = [int(r) for r in args.ranks.split(",")]
         threads = [int(t) for t in args.threads.split(",")]
@@ -199,7 +206,7 @@ def _bench(args: argparse.Namespace) -> int:
     results: dict = {"results": []}
     if not args.only_shot:
         results = bench.measure(particles=args.particles, steps=args.steps, ranks=ranks,
-                                threads=threads, models=models)
+                                threads=threads, models=models, repeats=args.repeats)
     if not args.no_shot:
         results["shot"] = bench.shot(cell_size=args.shot_cell_size,
                                      end_time=args.shot_end_time, ranks=args.shot_ranks,

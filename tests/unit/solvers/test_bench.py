@@ -25,3 +25,17 @@ def test_combinations_fit_the_cores(monkeypatch):
 
     monkeypatch.setattr(hybrid_fx.threads, "available_cores", lambda: 2)
     assert bench._combinations([1, 2], [1, 2]) == [(1, 1), (1, 2), (2, 1)]
+
+
+def test_the_fastest_run_is_reported_with_the_spread():
+    runs = [{"particle_steps_per_s": v, "wall_s": 1.0 / v} for v in (3.0, 5.0, 4.0)]
+    row = bench.fastest(runs)
+    assert row["particle_steps_per_s"] == 5.0 and row["wall_s"] == 0.2
+    assert row["repeats"] == 3 and row["particle_steps_per_s_runs"] == [3.0, 5.0, 4.0]
+
+
+def test_bench_refuses_zero_repeats(capsys):
+    from hybrid_fx.solvers import cli
+
+    assert cli.main(["bench", "--repeats", "0", "--no-shot"]) == 2
+    assert "--repeats" in capsys.readouterr().err
