@@ -7,7 +7,10 @@ the neighbour limiter included). It prints, per finest step on average:
 * ``updates``: the particle updates bins would do over those of the global step (the
   particles' force sums and kicks);
 * ``densities``: the particles that would need a density and an EOS call (the updated ones
-  and their listed neighbours), over all particles.
+  and their listed neighbours), over all particles;
+* ``wave only``: the global step the wave bound alone would allow (CFL times the smallest
+  wave bound), over the step taken: what a viscosity that did not bound the step (an
+  implicit one) could gain at most.
 
 Their inverses bound what bins can gain on this shot: the work per step that scales with
 the particles (pair forces, density, elements) shrinks at most by those factors, and the
@@ -76,7 +79,9 @@ def main() -> None:
         own = integ.policy.particle_steps(model.particle_wave, model.particle_rate)
         free = assign_bins(own, min(dt, float(own.min())), max_level=args.max_level)
         bins = limit_bins(model.pi, model.pj, free)
+        wave_only = integ.policy.cfl * float(model.particle_wave.min(initial=np.inf))
         samples.append({"t_us": integ.time, "dt_us": dt, "unlimited": update_fraction(free),
+                        "wave_only": wave_only / dt,
                         "updates": update_fraction(bins),
                         "densities": densities_needed(model.pi, model.pj, bins),
                         "bins": np.bincount(bins, minlength=args.max_level + 1).tolist()})
@@ -84,16 +89,21 @@ def main() -> None:
     integ.run_until(args.end_time, on_step=sample)
     updates = float(np.mean([s["updates"] for s in samples]))
     need = float(np.mean([s["densities"] for s in samples]))
+    # Steps scale as 1/dt: the mean of dt/dt_wave is the step count's ratio.
+    wave_steps = float(np.mean([1.0 / s["wave_only"] for s in samples]))
     print(f"{model.size_local} particles, {integ.steps} steps to {integ.time:.3f} us, "
           f"{len(samples)} samples")
     print(f"updates with bins / global: {updates:.3f} (at most {1 / updates:.2f}x fewer)")
     print(f"particles needing a density: {need:.3f} (at most {1 / need:.2f}x fewer)")
+    print(f"steps with the wave bound alone / steps taken: {wave_steps:.3f}")
     for s in samples[:: max(1, len(samples) // 12)]:
         print(f"  t = {s['t_us']:.3f} us  dt = {s['dt_us']:.2e} us  updates {s['updates']:.3f}"
-              f"  densities {s['densities']:.3f}  bins {s['bins']}")
+              f"  densities {s['densities']:.3f}  wave only {s['wave_only']:.2f}"
+              f"  bins {s['bins']}")
     if args.json:
         args.json.write_text(json.dumps({"particles": model.size_local, "steps": integ.steps,
                                          "updates": updates, "densities": need,
+                                         "wave_only_steps": wave_steps,
                                          "samples": samples}, indent=1))
 
 
