@@ -29,17 +29,17 @@ def assign_bins(own_step: npt.NDArray[np.float64], base_step: float, *,
         max_level: The largest bin allowed [-] (>= 0).
 
     Raises:
-        ValueError: If ``base_step`` is not positive or exceeds a particle's own step, or
-            ``max_level`` is negative.
+        ValueError: If ``base_step`` is not positive or exceeds a particle's own step, an
+            own step is NaN, or ``max_level`` is negative.
     """
     own = np.asarray(own_step, dtype=np.float64)
     if not base_step > 0.0:
         raise ValueError(f"base_step must be > 0 us, given {base_step!r}")
     if max_level < 0:
         raise ValueError(f"max_level must be >= 0, given {max_level}")
-    if own.size and own.min() < base_step:
+    if own.size and not np.all(own >= base_step):  # (a NaN own step fails this too)
         raise ValueError(f"base_step {base_step:.6g} us exceeds the smallest own step "
-                         f"{own.min():.6g} us")
+                         f"{np.min(own):.6g} us, or an own step is not a number")
     ratio = np.minimum(own / base_step, 2.0**max_level)
     k = np.floor(np.log2(ratio)).astype(np.int64)
     # log2 may round up across a power of two: step down where 2^k overshoots.

@@ -29,6 +29,11 @@ def test_bad_bin_arguments_are_refused(base, level, match):
         assign_bins(np.array([1.5e-3, 1.0]), base, max_level=level)
 
 
+def test_a_nan_own_step_is_refused():
+    with pytest.raises(ValueError, match="not a number"):
+        assign_bins(np.array([1e-3, np.nan]), 1e-3, max_level=2)
+
+
 def test_limited_bins_are_the_hop_distance_minimum():
     rng = np.random.default_rng(7)
     n = 300
