@@ -227,7 +227,7 @@ def table(results: dict) -> str:
                      f"{r['particle_steps_per_s']:>11.3e} "
                      f"{r['particle_steps_per_s_per_core']:>11.3e} "
                      f"{r['memory_bytes_per_particle']:>10.0f} {r['halo_particles_max']:>7}"
-                     f" {min(r.get('particle_steps_per_s_runs', [float('nan')])):>11.3e}")
+                     f" {min(r['particle_steps_per_s_runs']):>11.3e}")
     if "shot" in results:
         r = results["shot"]
         lines.append(f"shot (Piekutowski, {r['cell_size']} cells, {r['particles']} particles, "

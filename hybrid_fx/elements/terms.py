@@ -59,17 +59,15 @@ def _scatter_scaled(conn, f_shear, f_tension, fcentre, keep2, keep1, share, out)
     keep1, so their gradients do too). out[p, 3] += share[e] for each of the element's 9
     particles, in element order (as ``np.bincount`` sums), unless share is empty.
     """
-    with_share = share.shape[0] > 0
     for e in range(conn.shape[0]):
         for k in range(8):
             for c in range(3):
                 out[conn[e, k], c] += keep2[e] * f_shear[e, k, c] + keep1[e] * f_tension[e, k, c]
         for c in range(3):
             out[conn[e, 8], c] += keep1[e] * fcentre[e, c]
-    if with_share:
-        for e in range(conn.shape[0]):
-            for k in range(9):
-                out[conn[e, k], 3] += share[e]
+    for e in range(share.shape[0]):  # none when share is empty
+        for k in range(9):
+            out[conn[e, k], 3] += share[e]
 
 
 @numba.njit(cache=True)
