@@ -29,9 +29,9 @@ from hybrid_fx.diagnostics import NumericalBlowUp
 from hybrid_fx.eos import eos_arrays, stack_tables
 from hybrid_fx.materials import Material
 from hybrid_fx.neighbourhood import Neighbourhood
-from hybrid_fx.particles import deformation, kernels, state
+from hybrid_fx.particles import deformation, kernels, state, viscous_relaxation
 from hybrid_fx.particles.lattice import ParticleSet
-from hybrid_fx.scene import DENSITY_MODELS
+from hybrid_fx.scene import DENSITY_MODELS, VISCOSITY_UPDATES
 from hybrid_fx.step_bounds import StepBounds
 
 log = logging.getLogger(__name__)
@@ -67,12 +67,14 @@ class ViscousRecord:
         dissipation: Owned particles' viscous heating rate at those velocities
             [Mbar cm3/us].
         theta_s: Owned particles' theta / X, the temperature per unit X [kK].
+        damping: Owned particles' viscous rate sum_j coef_ij / m_i [1/us].
     """
 
     coef: npt.NDArray[np.float64]
     velocity: npt.NDArray[np.float64]
     dissipation: npt.NDArray[np.float64]
     theta_s: npt.NDArray[np.float64]
+    damping: npt.NDArray[np.float64]
 
 
 @dataclass
@@ -96,13 +98,22 @@ class ParticleModel:
         dissipation: Viscosity and conduction coefficients.
         strength: Build the element terms for materials with a shear modulus.
         density: One of :data:`DENSITY_MODELS`.
+        viscosity_update: One of :data:`VISCOSITY_UPDATES`: "rates" puts the viscous
+            forces and heating in the rates (an explicit term with its step bound); "kick"
+            leaves them out, for the kicks to apply as a limited relaxation
+            (:meth:`viscous_relaxation`).
     """
 
     def __init__(self, comm: MPI.Comm, particles: ParticleSet, materials: list[Material], *,
-                 dissipation: Dissipation, strength: bool = True, density: str = "kernel"):
+                 dissipation: Dissipation, strength: bool = True, density: str = "kernel",
+                 viscosity_update: str = "rates"):
         if density not in DENSITY_MODELS:
             raise ValueError(f"density must be one of {DENSITY_MODELS}, got {density!r}")
+        if viscosity_update not in VISCOSITY_UPDATES:
+            raise ValueError(f"viscosity_update must be one of {VISCOSITY_UPDATES}, "
+                             f"got {viscosity_update!r}")
         self.density = density
+        self.viscosity_update = viscosity_update
         #: The first non-finite derived field seen (text for the blow-up diagnosis), or "".
         self.first_bad_field = ""
         self._last_x: npt.NDArray[np.float64] | None = None  # positions at the last evaluation
@@ -309,7 +320,8 @@ class ParticleModel:
         kernels.pair_forces(nb.pi, nb.pj, nb.r0, xl, vl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                             a_l, a_ref_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic,
                             d.conduction, nb.kernel_reach, force, diss, heat, closing,
-                            damping, visc_coef)
+                            damping, visc_coef,
+                            viscous_force=self.viscosity_update == "rates")
         if self.density == "deformation_gradient":
             deformation.bond_forces(nb.pi, nb.pj, nb.r0, xl, nb.x0, g_l, q_l, force)
         if self.elements is not None:
@@ -333,9 +345,32 @@ class ParticleModel:
         if out is None:
             out = np.empty_like(y)
         theta_s = np.empty(n)
-        state.pack_rates(v, force, diss, heat, m, self.cv, theta, y, _X_MIN, out, theta_s)
-        self.viscous = ViscousRecord(visc_coef, vl, diss[:n], theta_s)
+        # With the viscosity in the kicks, the rates carry conduction only.
+        heating = diss if self.viscosity_update == "rates" else np.zeros(nl)
+        state.pack_rates(v, force, heating, heat, m, self.cv, theta, y, _X_MIN, out, theta_s)
+        self.viscous = ViscousRecord(visc_coef, vl, diss[:n], theta_s, damping[:n])
         return out
+
+    def viscous_relaxation(self, y: npt.NDArray[np.float64], duration: float
+                           ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """A kick's viscous impulses and the entropy-variable change of their heat; collective.
+
+        The limited pair relaxation of :mod:`hybrid_fx.particles.viscous_relaxation` at the
+        velocities of state ``y`` (n, 7), with the pair coefficients of the evaluation that
+        gave the kick's rates (:attr:`viscous`). Returns the owned particles' momentum
+        changes (n, 3) [g cm/us] and dX (n,), the heat credited exactly at fixed density
+        (dX = dE / (m c_v theta_s), :mod:`hybrid_fx.eos`).
+        """
+        rec = self.viscous
+        assert rec is not None, "no evaluation yet"
+        n = self.size_local
+        m = self.particles.mass
+        vd = self.nbr.local(np.column_stack([y[:, 3:6] / m[:, None], rec.damping]))
+        vl, dl = np.ascontiguousarray(vd[:, :3]), np.ascontiguousarray(vd[:, 3])
+        impulse, heat = np.zeros((vl.shape[0], 3)), np.zeros(vl.shape[0])
+        viscous_relaxation.relaxation_impulses(self.nbr.pi, self.nbr.pj, rec.coef, dl,
+                                               duration, vl, m, impulse, heat)
+        return impulse[:n], heat[:n] / (m * self.cv * rec.theta_s)
 
     def exact_viscous_heating(self, v_mid: npt.NDArray[np.float64], duration: float
                               ) -> npt.NDArray[np.float64]:

@@ -67,6 +67,11 @@ CURVED_BODIES = ("lattice", "blocks")
 #: with F the least-squares deformation gradient of the reference bonds (docs/method.md).
 DENSITY_MODELS = ("kernel", "deformation_gradient")
 
+#: Where the viscosity (eq 27) acts (numerics.viscosity_update): as forces in the rates, with
+#: the viscous rate bound on the step, or as a limited pair relaxation within each kick of
+#: kick-drift-kick, with no bound (hybrid_fx.particles.viscous_relaxation).
+VISCOSITY_UPDATES = ("rates", "kick")
+
 
 @dataclass(frozen=True)
 class Numerics:
@@ -87,6 +92,10 @@ class Numerics:
         density: Reference density of the particles: "kernel" (eq 4) or
             "deformation_gradient" (max of eq 4 and rho0 / det F of the least-squares
             deformation gradient; exact under uniaxial strain, docs/method.md).
+        viscosity_update: Where the viscosity acts, one of :data:`VISCOSITY_UPDATES`:
+            "rates" (explicit forces, the step bounded by the viscous rate) or "kick" (a
+            limited pair relaxation within each kick; needs scheme "kdk"; no viscous step
+            bound, so ``viscous_safety`` does not apply).
     """
 
     cfl: float = 0.4
@@ -98,6 +107,7 @@ class Numerics:
     max_steps: int = 1_000_000
     energy_alarm: float = 0.25
     density: str = "kernel"
+    viscosity_update: str = "rates"
 
 
 @dataclass(frozen=True)
@@ -355,13 +365,22 @@ def _numerics(r: _Reader, data: Any) -> Numerics:
             vals[key] = r.string(value, path)
             if vals[key] not in DENSITY_MODELS:
                 raise r.fail(path, f"one of {list(DENSITY_MODELS)}", value)
+        elif key == "viscosity_update":
+            vals[key] = r.string(value, path)
+            if vals[key] not in VISCOSITY_UPDATES:
+                raise r.fail(path, f"one of {list(VISCOSITY_UPDATES)}", value)
         elif key in ("cfl", "viscous_safety"):
             vals[key] = float(r.number(value, path, 1e-6, 1.0))
         elif key == "max_steps":
             vals[key] = int(r.number(value, path, 1, 10**12, integer=True))
         else:
             vals[key] = float(r.number(value, path, 0.0, 100.0))
-    return Numerics(**{**base.__dict__, **vals})
+    out = Numerics(**{**base.__dict__, **vals})
+    if out.viscosity_update == "kick" and out.scheme != "kdk":
+        raise r.fail("numerics.viscosity_update",
+                     f"\"rates\" with scheme {out.scheme!r} (the kicks are kick-drift-kick's)",
+                     out.viscosity_update)
+    return out
 
 
 def parse_scene(data: dict, file: str = "<scene>") -> Scene:
@@ -461,7 +480,8 @@ def _cell_size(r: _Reader, data: Any, thinnest: float) -> float:
 
 def load_scene(path: str | Path, *, end_time: str | None = None,
                cells_through_thinnest: int | None = None,
-               cell_size: str | None = None, density: str | None = None) -> Scene:
+               cell_size: str | None = None, density: str | None = None,
+               viscosity_update: str | None = None) -> Scene:
     """Read and validate a scene file; local, no collectives.
 
     Args:
@@ -471,6 +491,7 @@ def load_scene(path: str | Path, *, end_time: str | None = None,
         cell_size: Replaces the ``[resolution]`` table by this cell size (a length, e.g.
             "2 mm"); not together with ``cells_through_thinnest``.
         density: Replaces ``numerics.density``, validated the same way.
+        viscosity_update: Replaces ``numerics.viscosity_update``, validated the same way.
 
     Raises:
         SceneError: If the file is missing, not TOML, or holds a bad value.
@@ -494,8 +515,9 @@ def load_scene(path: str | Path, *, end_time: str | None = None,
         data["resolution"] = {"cells_through_thinnest": cells_through_thinnest, **keep}
     if cell_size is not None:
         data["resolution"] = {"cell_size": cell_size, **keep}
-    if density is not None:
-        num = data.setdefault("numerics", {})
-        if isinstance(num, dict):
-            num["density"] = density
+    for key, value in (("density", density), ("viscosity_update", viscosity_update)):
+        if value is not None:
+            num = data.setdefault("numerics", {})
+            if isinstance(num, dict):
+                num[key] = value
     return parse_scene(data, str(path))

@@ -103,7 +103,8 @@ def worker(*, particles: int, steps: int, strength: bool = True) -> int:
     num = Numerics()
     model = ParticleModel(comm, ps, [ALUMINIUM], strength=strength,
                           dissipation=Dissipation(num.viscosity_linear, num.viscosity_quadratic,
-                                                  num.conduction))
+                                                  num.conduction),
+                          viscosity_update=num.viscosity_update)
     y0 = model.initial_state(np.zeros((ps.size_local, 3)))
     y0[:, :3] *= COMPRESSION
     integ = Integrator(comm, model, y0, scheme=num.scheme, cfl=num.cfl,

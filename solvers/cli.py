@@ -37,6 +37,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="override the resolution: cell size, e.g. '2 mm'")
     r.add_argument("--density", default=None, metavar="MODEL",
                    help="override numerics.density: kernel or deformation_gradient")
+    r.add_argument("--viscosity-update", default=None, metavar="WHERE",
+                   help="override numerics.viscosity_update: rates or kick")
     r.add_argument("--steps", type=int, default=None, metavar="N",
                    help="stop after N steps (a final frame is written)")
     r.add_argument("--restart", action="store_true",
@@ -150,7 +152,7 @@ def _run(args: argparse.Namespace) -> int:
         # Every rank validates the scene itself: no collective before the input is known good.
         scene = load_scene(args.scene, end_time=args.end_time,
                            cells_through_thinnest=args.resolution, cell_size=args.cell_size,
-                           density=args.density)
+                           density=args.density, viscosity_update=args.viscosity_update)
         petsc = _petsc_options(args.petsc)
         if args.steps is not None and args.steps < 1:
             raise ValueError(f"--steps: expected a positive integer, given {args.steps}")

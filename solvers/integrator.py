@@ -68,8 +68,11 @@ class Integrator:
         ts = PETSc.TS().create(comm)  # type: ignore[arg-type]
         ts.setOptionsPrefix(PREFIX)
         ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)  # type: ignore[arg-type]
-        self._kdk = verlet.KickDriftKick(model.particles.mass, block=BLOCK,
-                                         after_kick=self._exact_heating)
+        kick_viscosity = model.viscosity_update == "kick"
+        self._kdk = verlet.KickDriftKick(
+            model.particles.mass, block=BLOCK,
+            after_kick=None if kick_viscosity else self._exact_heating,
+            relax=self._viscous_relaxation if kick_viscosity else None)
         if scheme == "kdk":
             ts.setType(PETSc.TS.Type.PYTHON)
             ts.setPythonContext(self._kdk)
@@ -100,6 +103,11 @@ class Integrator:
         else:
             raise ValueError(f"--petsc: the TS type must be rk or python (kick-drift-kick), "
                              f"given {ts.getType()!r}")
+        if kick_viscosity:
+            if self.scheme != "kdk":
+                raise ValueError(f"--petsc: numerics.viscosity_update = 'kick' needs the "
+                                 f"kick-drift-kick TS (python), given {self.scheme!r}")
+            interval = np.inf  # the relaxation has no viscous step bound
         self.policy = StepPolicy(cfl=cfl, rate_interval=interval,
                                  viscous_safety=viscous_safety)
         #: How many steps each bound set ("wave", "rate", "travel", or "landing" for a step
@@ -110,6 +118,14 @@ class Integrator:
                        duration: float) -> None:
         """Make a kick's viscous heating exact (v_mid: its midpoint velocities); collective."""
         y[:, 6] += self.model.exact_viscous_heating(v_mid, duration)
+
+    def _viscous_relaxation(self, y: npt.NDArray[np.float64], duration: float
+                            ) -> npt.NDArray[np.float64]:
+        """Relax y's viscous pairs for ``duration`` in place, returning the change; collective."""
+        change = np.zeros_like(y)
+        change[:, 3:6], change[:, 6] = self.model.viscous_relaxation(y, duration)
+        y[:, 3:] += change[:, 3:]
+        return change
 
     def _rhs(self, ts, t: float, x, f) -> None:
         try:

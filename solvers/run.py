@@ -79,7 +79,7 @@ def set_up(comm: MPI.Comm, scene: Scene, *, petsc_options: dict[str, str] | None
     model = ParticleModel(comm, particles, [scene.materials[n] for n in names],
                           dissipation=Dissipation(num.viscosity_linear,
                                                   num.viscosity_quadratic, num.conduction),
-                          density=num.density)
+                          density=num.density, viscosity_update=num.viscosity_update)
     velocities = np.array([b.velocity.vector for b in scene.bodies])[particles.body]
     y0 = model.initial_state(velocities)
     integ = Integrator(comm, model, y0, scheme=num.scheme, cfl=num.cfl,

@@ -24,6 +24,14 @@ After each kick a hook (the integrator's), given the kick's midpoint velocities,
 kick's viscous heating, D dt/2 from the forces' own velocities, by the work the viscous
 impulses really did at those velocities, which makes the viscous part of the energy balance exact
 (:meth:`ParticleModel.exact_viscous_heating`).
+
+Where the viscosity is not in the rates but a relaxation of its own (``relax``,
+:meth:`ParticleModel.viscous_relaxation`), it is applied for dt/2 before the opening kick and
+for dt/2 after the closing kick, outside the kick-drift-kick: the conservative kicks and the
+drift then see the same velocities, as without viscosity, and the conservative part keeps its
+second-order energy error (a relaxation between a kick and the drift would leave a
+first-order one, the kick's work at velocities the drift did not move with). The
+prediction repeats the opening relaxation as it repeats the opening kick.
 """
 
 from __future__ import annotations
@@ -49,14 +57,20 @@ class KickDriftKick:
         after_kick: Called after each kick as ``after_kick(v_mid, y, duration)``: the
             kick's midpoint velocities (n, 3) [cm/us], the state it left (n, block), which
             the hook may change in place, and the kick's duration [us].
+        relax: Called as ``relax(y, duration)`` before the opening kick and after the
+            closing kick: changes the state (n, block) in place by a relaxation of that
+            duration [us] and returns the change it made.
     """
 
     def __init__(self, mass: npt.NDArray[np.float64], *, block: int,
                  after_kick: Callable[[npt.NDArray[np.float64], npt.NDArray[np.float64],
-                                       float], None] | None = None):
+                                       float], None] | None = None,
+                 relax: Callable[[npt.NDArray[np.float64], float], npt.NDArray[np.float64]]
+                 | None = None):
         self.mass = np.ascontiguousarray(mass, dtype=np.float64)
         self.block = block
         self.after_kick = after_kick
+        self.relax = relax
         #: Rates (n, block) at the current state, from the last step's evaluation, or None
         #: before the first (then the step evaluates them first).
         self.rates: npt.NDArray[np.float64] | None = None
@@ -96,13 +110,18 @@ class KickDriftKick:
         r = self.rates
         y = x.getArray().reshape(-1, self.block)
         half = 0.5 * dt
+        change = self.relax(y, half) if self.relax is not None else None
         self._kick(y, r, half)
         assert self._pred is not None
         pred = self._pred.getArray().reshape(-1, self.block)
         state.drift_and_predict(y, r, dt, self.mass, pred)
+        if change is not None:
+            pred[:, 3:] += change[:, 3:]
         r[:] = self._evaluate(ts, t + dt, self._pred)
         self.evaluated = pred.copy()
         self._kick(y, r, half)
+        if self.relax is not None:
+            self.relax(y, half)
         ts.setTime(t + dt)
 
     def _kick(self, y: npt.NDArray[np.float64], r: npt.NDArray[np.float64],

@@ -105,8 +105,8 @@ def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
 
 @numba.njit(cache=True, error_model="numpy")
 def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
-                  cv, visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
-                  closing, damping, visc_coef):
+                  cv, visc_linear, visc_quadratic, conduction, reach, visc_force, force,
+                  dissipation, heat, closing, damping, visc_coef):
     """:func:`pair_forces` over the pairs [lo, hi); local."""
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
@@ -160,9 +160,9 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass,
             visc_coef[p] = coef
             damping[i] += coef / mass[i]
             damping[j] += coef / mass[j]
-            fx -= coef * wx
-            fy -= coef * wy
-            fz -= coef * wz
+            fx -= visc_force * coef * wx
+            fy -= visc_force * coef * wy
+            fz -= visc_force * coef * wz
             d = coef * speed * speed
             dissipation[i] += 0.5 * d
             dissipation[j] += 0.5 * d
@@ -181,7 +181,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass,
 
 def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
                 visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
-                closing, damping, visc_coef):
+                closing, damping, visc_coef, *, viscous_force=True):
     """Conservative, viscous and conduction terms of every pair; local.
 
     Args (arrays of owned + halo particles unless noted):
@@ -205,23 +205,27 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
             step must stay below its inverse.
         visc_coef: (pairs,) zeros in; receives each viscous pair's coefficient coef_ij
             [g/us], for :func:`viscous_work`.
+        viscous_force: Add the viscous forces to ``force`` (False: the kicks apply the
+            viscosity themselves, :mod:`.viscous_relaxation`; the coefficients, damping and
+            dissipation are still computed).
     """
+    vf = 1.0 if viscous_force else 0.0
     m = pi.shape[0]
     nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
         _forces_range(0, m, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
-                      cv, visc_linear, visc_quadratic, conduction, reach, force, dissipation,
-                      heat, closing, damping, visc_coef)
+                      cv, visc_linear, visc_quadratic, conduction, reach, vf, force,
+                      dissipation, heat, closing, damping, visc_coef)
     else:
         _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
-                        cv, visc_linear, visc_quadratic, conduction, reach, force, dissipation,
-                        heat, closing, damping, visc_coef)
+                        cv, visc_linear, visc_quadratic, conduction, reach, vf, force,
+                        dissipation, heat, closing, damping, visc_coef)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
-                    visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
-                    closing, damping, visc_coef):
+                    visc_linear, visc_quadratic, conduction, reach, visc_force, force,
+                    dissipation, heat, closing, damping, visc_coef):
     m = pi.shape[0]
     n = force.shape[0]
     fbuf = np.zeros((nt, n, 3))
@@ -229,7 +233,7 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c
     for t in numba.prange(nt):
         lo, hi = chunk(m, t, nt)
         _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
-                      cv, visc_linear, visc_quadratic, conduction, reach, fbuf[t],
+                      cv, visc_linear, visc_quadratic, conduction, reach, visc_force, fbuf[t],
                       sbuf[t, 0], sbuf[t, 1], sbuf[t, 2], sbuf[t, 3], visc_coef)
     for i in numba.prange(n):
         for t in range(nt):

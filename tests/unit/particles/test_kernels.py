@@ -160,7 +160,8 @@ def test_threaded_pair_passes_agree_with_one_thread_to_round_off():
         np.testing.assert_allclose(q, p, rtol=1e-13, atol=1e-15)
     a = rng.uniform(0.0, 1e-4, n)
     common = (pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, a, np.full(n, 1e-3),
-              np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1, 1.0)
+              np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1, 1.0,
+              1.0)
 
     one, three = one_and_three_threads(
         kernels._forces_range, kernels._forces_threads, len(pi), common,
