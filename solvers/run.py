@@ -198,10 +198,12 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     log.info("cell sizes (4 h_p / sqrt 3, median and smallest): %s; the smallest, %.4g cm, "
              "in %s", ", ".join(f"{k} {v['median']:.4g}/{v['min']:.4g} cm"
                                 for k, v in sizes.items()), sizes[smallest]["min"], smallest)
-    log.info("time integration: %s, CFL %.3g, viscous safety %.3g, to %.4g us",
+    log.info("time integration: %s, CFL %.3g, %s, to %.4g us",
              "PETSc TS kick-drift-kick (TSPYTHON)" if integ.scheme == "kdk"
-             else f"PETSc TS RK '{integ.scheme}'", integ.cfl, integ.viscous_safety,
-             scene.end_time)
+             else f"PETSc TS RK '{integ.scheme}'", integ.cfl,
+             ("viscosity relaxed around each step (no viscous step bound)"
+              if model.viscosity_update == "kick"
+              else f"viscous safety {integ.viscous_safety:.3g}"), scene.end_time)
     until = None if ckpt is None else float(ckpt.scalars["time_us"])
     series = output.ParticleSeries(comm, out, resume_until=until)
     cells = (output.ParticleSeries(comm, out, "elements", cells=True, resume_until=until)
@@ -380,6 +382,7 @@ def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int,
         "scheme": integ.scheme,
         "cfl": integ.cfl,
         "viscous_safety": integ.viscous_safety,
+        "viscosity_update": model.viscosity_update,
         "steps_set_by": dict(integ.bound_counts),
         "active_terms": sim.active_terms(),
         "units": "cm, g, us, Mbar, kK; energy in Mbar cm3 (1e5 J)",

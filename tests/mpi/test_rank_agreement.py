@@ -31,13 +31,17 @@ def last_frame(folder):
         return {k: last[k][()] for k in ("key", "position", "density", "velocity")}
 
 
-@pytest.fixture(scope="module", params=["kernel", "deformation_gradient"])
+@pytest.fixture(scope="module", params=[("kernel", "rates"), ("deformation_gradient", "rates"),
+                                        ("kernel", "kick")],
+                ids=["kernel", "deformation_gradient", "viscosity_in_kicks"])
 def hundred_steps(request, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("agree")
     out = {}
+    density, viscosity = request.param
     for ranks in (1, 2):
         done = hybrid_fx(ranks, "run", str(DEMO), "--out", str(tmp / f"r{ranks}"), "--steps",
-                         "100", "--no-progress", "--density", request.param, cwd=tmp)
+                         "100", "--no-progress", "--density", density, "--viscosity-update",
+                         viscosity, cwd=tmp)
         assert done.returncode == 0, done.stderr
         out[ranks] = (json.loads((tmp / f"r{ranks}" / "summary.json").read_text()),
                       last_frame(tmp / f"r{ranks}"))

@@ -19,8 +19,8 @@ from hybrid_fx.solvers.run import run
 from tests.conftest import plate_scene
 
 
-def scene(scheme="kdk", **changes):
-    doc = plate_scene(scheme=scheme)
+def scene(scheme="kdk", viscosity_update="rates", **changes):
+    doc = plate_scene(scheme=scheme, viscosity_update=viscosity_update)
     doc["bodies"][1]["velocity"]["speed"] = "2 km/s"
     doc["output"] = {"interval": 0.05}
     doc["resolution"].update(changes)
@@ -40,17 +40,19 @@ def frames(path):
         return times, last["key"][...], last["position"][...], last["velocity"][...]
 
 
-@pytest.fixture(scope="module", params=["kdk", "2a"])
+@pytest.fixture(scope="module", params=[("kdk", "rates"), ("2a", "rates"), ("kdk", "kick")],
+                ids=["kdk", "2a", "kdk-viscosity-in-kicks"])
 def legs(tmp_path_factory, request):
     # Kick-drift-kick keeps rates between steps (the checkpoint keeps the state they were
-    # evaluated at); RK 2a keeps nothing: both must go on as if never stopped.
+    # evaluated at; with the viscosity in the kicks, that evaluation's pair coefficients
+    # too); RK 2a keeps nothing: all must go on as if never stopped.
     comm = MPI.COMM_WORLD
     whole, parts = folder(tmp_path_factory, "whole"), folder(tmp_path_factory, "parts")
-    sc = scene(request.param)
+    sc = scene(*request.param)
     run(comm, sc, whole, progress=False, max_steps=60)
     first = run(comm, sc, parts, progress=False, max_steps=30)
     second = run(comm, sc, parts, restart=True, progress=False, max_steps=60)
-    return whole, parts, first, second, sc.numerics.scheme
+    return whole, parts, first, second, request.param
 
 
 def test_restart_reproduces_the_unbroken_run(legs):
@@ -77,10 +79,10 @@ def test_restart_reproduces_the_unbroken_run(legs):
 
 
 def test_restart_refuses_another_scene_or_a_folder_without_checkpoint(legs, tmp_path):
-    _, parts, _, _, scheme = legs
+    _, parts, _, _, param = legs
     with pytest.raises(CheckpointError, match="cell_size differ"):
-        read(parts, scene(scheme, cell_size=0.05))
+        read(parts, scene(*param, cell_size=0.05))
     with pytest.raises(CheckpointError, match="no checkpoint"):
-        read(tmp_path, scene(scheme))
-    longer = dataclasses.replace(scene(scheme), end_time=5.0)  # the end time may change
+        read(tmp_path, scene(*param))
+    longer = dataclasses.replace(scene(*param), end_time=5.0)  # the end time may change
     assert read(parts, longer).scalars["steps"] == 60

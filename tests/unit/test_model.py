@@ -191,3 +191,60 @@ def test_a_non_finite_element_state_stops_the_step_naming_the_element():
     with pytest.raises(NumericalBlowUp, match=f"non-finite plastic strain of the element with "
                                               f"centre particle {key} at t = 0.25 us"):
         model.after_step(integ.state(), 1e-3, 0.25)
+
+
+@pytest.mark.parametrize("tau_damping", [1e-3, 0.3, 30.0])
+def test_the_viscous_relaxation_keeps_energy_and_momentum_to_round_off(tau_damping):
+    # Given blocks colliding at 3 km/s with the viscosity in the kicks, after 15 steps, When
+    # the viscous pairs are relaxed at fixed positions for 1e-3, 0.3 and 30 times the
+    # stiffest viscous time, Then kinetic energy is lost, the total energy (kinetic plus
+    # internal, the heat credited to the entropy variable) and the momentum are unchanged to
+    # round-off, on one rank and on two.
+    comm = MPI.COMM_WORLD
+    doc = plate_scene(viscosity_update="kick")
+    doc["bodies"][1]["velocity"]["speed"] = "3 km/s"
+    sim = set_up(comm, parse_scene(doc))
+    model = sim.model
+    for _ in range(15):
+        sim.integrator.step()
+    y = sim.integrator.state()
+    model.rates(0.0, y)
+    k0, u0 = model.energies(y)
+    p0 = model.momentum(y)
+    d_max = comm.allreduce(float(model.viscous.damping.max(initial=0.0)), op=MPI.MAX)
+    assert d_max > 0
+    dp, dx = model.viscous_relaxation(y, tau_damping / d_max)
+    y1 = y.copy()
+    y1[:, 3:6] += dp
+    y1[:, 6] += dx
+    assert comm.allreduce(int(np.count_nonzero(dx < 0))) == 0  # nobody is cooled
+    model.rates(0.0, y1)
+    k1, u1 = model.energies(y1)
+    assert k1 < k0 * (1 - 1e-9)
+    assert k1 + u1 == pytest.approx(k0 + u0, rel=1e-13)
+    scale = comm.allreduce(float(np.abs(y[:, 3:6]).sum()))
+    assert np.abs(model.momentum(y1) - p0).max() < 1e-14 * scale
+
+
+def test_a_stiff_viscosity_in_the_kicks_runs_at_the_wave_step():
+    # Given a viscosity 40 times the default's (C0 = 20), When the blocks collide at 3 km/s
+    # for 0.3 us with the viscosity in the kicks, Then no step is set by the viscous rate,
+    # steps reach 10 times that explicit bound, and the run stays stable and keeps its energy
+    # to 1e-2; the explicit viscosity at the default safety would need the smaller step.
+    comm = MPI.COMM_WORLD
+    doc = plate_scene(viscosity_update="kick", viscosity_linear=20.0)
+    doc["bodies"][1]["velocity"]["speed"] = "3 km/s"
+    sim = set_up(comm, parse_scene(doc))
+    integ = sim.integrator
+    integ.evaluate()
+    e0 = sum(sim.model.energies(integ.state()))
+    ratios = []
+    while integ.time < 0.3:
+        dt = integ.step()
+        d_max = comm.allreduce(float(sim.model.viscous.damping.max(initial=0.0)), op=MPI.MAX)
+        ratios.append(dt * d_max)
+    integ.evaluate()
+    e1 = sum(sim.model.energies(integ.state()))
+    assert "rate" not in integ.bound_counts
+    assert max(ratios) > 10 * 0.6 * 0.5  # the explicit bound: dt D <= safety / 2
+    assert abs(e1 - e0) / e0 < 1e-2

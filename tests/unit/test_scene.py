@@ -76,6 +76,9 @@ def mutate(path, value):
     (("scene", "colour"), "red", "scene.colour"),
     (("resolution", "cells_through_thinnest"), 0, "resolution.cells_through_thinnest"),
     (("numerics",), {"cfl": 2.0}, "numerics.cfl"),
+    (("numerics",), {"viscosity_update": "implicit"}, "numerics.viscosity_update"),
+    # the relaxation lives in kick-drift-kick's kicks: not with a Runge-Kutta scheme
+    (("numerics",), {"viscosity_update": "kick", "scheme": "3bs"}, "numerics.viscosity_update"),
     (("materials",), {"al": {"base": "aluminium", "density": 0}}, "materials.al.density"),
     (("materials",), {"al": {"base": "aluminium", "colour": 1}}, "materials.al.colour"),
 ])
@@ -111,3 +114,19 @@ def test_load_scene_resolution_overrides(tmp_path):
     with pytest.raises(SceneError) as err:
         load_scene(path, cells_through_thinnest=4, cell_size="2 mm")
     assert err.value.field == "resolution"
+
+
+def test_load_scene_viscosity_update_override(tmp_path):
+    from hybrid_fx.scene import load_scene
+
+    path = tmp_path / "s.toml"
+    path.write_text(
+        '[scene]\nend_time = "1 us"\n[resolution]\ncells_through_thinnest = 2\n'
+        '[numerics]\nviscosity_update = "rates"\n'
+        '[[bodies]]\ntype = "plate"\nmaterial = "aluminium"\nthickness = "1 mm"\n'
+        'size = ["1 cm", "1 cm"]\ncenter = [0, 0, 0]\n')
+    assert load_scene(path).numerics.viscosity_update == "rates"
+    assert load_scene(path, viscosity_update="kick").numerics.viscosity_update == "kick"
+    with pytest.raises(SceneError) as err:
+        load_scene(path, viscosity_update="nowhere")
+    assert err.value.field == "numerics.viscosity_update" and err.value.file == str(path)
