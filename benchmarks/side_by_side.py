@@ -65,11 +65,11 @@ def matching_cell(target: int) -> tuple[float, int]:
     return cell, count
 
 
-def run_ours(cell_mm: float, end_us: float, ranks: int) -> dict:
+def run_ours(cell_mm: float, end_us: float, ranks: int, viscosity_update: str) -> dict:
     """``hybrid-fx bench --only-shot``: the run's own figures and the command's wall time."""
     cmd = [str(ROOT / ".venv" / "bin" / "hybrid-fx"), "bench", "--only-shot", "--json",
            "--shot-cell-size", f"{cell_mm} mm", "--shot-end-time", f"{end_us} us",
-           "--shot-ranks", str(ranks)]
+           "--shot-ranks", str(ranks), "--shot-viscosity-update", viscosity_update]
     done = subprocess.run(cmd, capture_output=True, text=True, check=True)
     return json.loads(done.stdout)["shot"]
 
@@ -101,23 +101,34 @@ def main() -> int:
     ap.add_argument("--spacing", type=float, default=0.4, help="LAMMPS lattice [mm]")
     ap.add_argument("--end-time", type=float, default=8.0, help="simulated time [us]")
     ap.add_argument("--ranks", type=int, default=2, help="MPI ranks for each code")
+    ap.add_argument("--viscosity-update", default="rates",
+                    help="our numerics.viscosity_update, or several comma-separated (each "
+                         "run in turn, then LAMMPS once)")
     ap.add_argument("--json", type=Path, default=None, help="write the figures here")
     args = ap.parse_args()
+    updates = args.viscosity_update.split(",")
     target = lammps_count(args.spacing)
     cell, count = matching_cell(target)
     print(f"particles: LAMMPS {target} at {args.spacing} mm; hybrid-fx {count} at "
           f"{cell:.4g} mm cells", flush=True)
-    ours = run_ours(cell, args.end_time, args.ranks)
-    print(f"hybrid-fx: {ours['sim_time_us']:.3g} us in {ours['command_wall_s']:.1f} s "
-          f"({ours['steps']} steps, energy error {ours['energy_rel_error']:.2e})", flush=True)
+    ours = {}
+    for update in updates:
+        ours[update] = run = run_ours(cell, args.end_time, args.ranks, update)
+        print(f"hybrid-fx (viscosity in the {update}): {run['sim_time_us']:.3g} us in "
+              f"{run['command_wall_s']:.1f} s ({run['steps']} steps, energy error "
+              f"{run['energy_rel_error']:.2e}, {run['failed_elements']} failed elements)",
+              flush=True)
     theirs = run_lammps(args.spacing, args.end_time, args.ranks)
     print(f"LAMMPS:    {args.end_time:.3g} us in {theirs['command_wall_s']:.1f} s "
           f"({theirs['steps']} steps)")
-    ratio = ours["command_wall_s"] / theirs["command_wall_s"]
-    print(f"time to solution, hybrid-fx / LAMMPS: {ratio:.3f}")
+    ratios = {u: run["command_wall_s"] / theirs["command_wall_s"] for u, run in ours.items()}
+    for update, ratio in ratios.items():
+        print(f"time to solution, hybrid-fx (viscosity in the {update}) / LAMMPS: {ratio:.3f}")
     if args.json is not None:
-        args.json.write_text(json.dumps({"hybrid_fx": ours, "lammps": theirs, "ratio": ratio},
-                                        indent=2))
+        first = updates[0]
+        args.json.write_text(json.dumps({"hybrid_fx": ours[first], "lammps": theirs,
+                                         "ratio": ratios[first], "hybrid_fx_by_update": ours,
+                                         "ratio_by_update": ratios}, indent=2))
     return 0
 
 

@@ -189,9 +189,11 @@ def measure(*, particles: int, steps: int, ranks: list[int], threads: list[int],
             "results": rows}
 
 
-def shot(*, cell_size: str, end_time: str, ranks: int, threads: int) -> dict:
+def shot(*, cell_size: str, end_time: str, ranks: int, threads: int,
+         viscosity_update: str | None = None) -> dict:
     """Run the shot with ``hybrid-fx run`` on ``ranks`` x ``threads``; its time to solution.
 
+    ``viscosity_update`` overrides ``numerics.viscosity_update`` (default: the scene's).
     Returns the wall time of the whole command [s] (start-up, meshing and output included)
     and the run's own figures from summary.json.
     """
@@ -202,6 +204,8 @@ def shot(*, cell_size: str, end_time: str, ranks: int, threads: int) -> dict:
         scene = shot_scene_file(folder, cell_size=cell_size, end_time=end_time)
         cmd = [_mpirun(), "-n", str(ranks), sys.executable, "-m", "hybrid_fx.solvers.cli",
                "run", str(scene), "--out", str(folder / "out"), "--no-progress"]
+        if viscosity_update is not None:
+            cmd += ["--viscosity-update", viscosity_update]
         t0 = time.perf_counter()
         done = subprocess.run(cmd, capture_output=True, text=True, check=False,
                               env={**os.environ, "NUMBA_NUM_THREADS": str(threads)})
@@ -211,7 +215,7 @@ def shot(*, cell_size: str, end_time: str, ranks: int, threads: int) -> dict:
         summary = json.loads((folder / "out" / "summary.json").read_text())
     keep = ("particles", "steps", "rhs_evaluations", "sim_time_us", "solve_s", "setup_s",
             "energy_rel_error", "failed_elements", "scheme", "cfl", "viscous_safety",
-            "steps_set_by")
+            "viscosity_update", "steps_set_by")
     return {"ranks": ranks, "threads": threads, "cell_size": cell_size, "end_time": end_time,
             "command_wall_s": wall, **{k: summary[k] for k in keep}}
 

@@ -78,6 +78,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="simulated time of the shot (default 8 us)")
     b.add_argument("--shot-ranks", type=int, default=2, metavar="N",
                    help="ranks of the shot (default 2, one thread each)")
+    b.add_argument("--shot-viscosity-update", default=None, metavar="WHERE",
+                   help="numerics.viscosity_update of the shot: rates (default) or kick")
     b.add_argument("--no-shot", action="store_true", help="only the lattice figures")
     b.add_argument("--only-shot", action="store_true", help="only the shot")
     b.add_argument("--model", default="particles,hybrid",
@@ -198,6 +200,13 @@ def _bench(args: argparse.Namespace) -> int:
         print(f"hybrid-fx: error: --repeats: expected an integer >= 1, given {args.repeats}",
               file=sys.stderr)
         return EXIT_USER_ERROR
+    from hybrid_fx.scene import VISCOSITY_UPDATES
+
+    if args.shot_viscosity_update not in (None, *VISCOSITY_UPDATES):
+        print(f"hybrid-fx: error: --shot-viscosity-update: expected one of "
+              f"{list(VISCOSITY_UPDATES)}, given {args.shot_viscosity_update!r}",
+              file=sys.stderr)
+        return EXIT_USER_ERROR
     try:
         ranks = [int(r) for r in args.ranks.split(",")]
         threads = [int(t) for t in args.threads.split(",")]
@@ -212,7 +221,7 @@ def _bench(args: argparse.Namespace) -> int:
     if not args.no_shot:
         results["shot"] = bench.shot(cell_size=args.shot_cell_size,
                                      end_time=args.shot_end_time, ranks=args.shot_ranks,
-                                     threads=1)
+                                     threads=1, viscosity_update=args.shot_viscosity_update)
     print(json.dumps(results, indent=2) if args.json else bench.table(results))
     return 0
 

@@ -39,3 +39,11 @@ def test_bench_refuses_zero_repeats(capsys):
 
     assert cli.main(["bench", "--repeats", "0", "--no-shot"]) == 2
     assert "--repeats" in capsys.readouterr().err
+
+
+def test_bench_refuses_an_unknown_viscosity_update(capsys):
+    from hybrid_fx.solvers import cli
+
+    assert cli.main(["bench", "--only-shot", "--shot-viscosity-update", "implicit"]) == 2
+    err = capsys.readouterr().err
+    assert "--shot-viscosity-update" in err and "'implicit'" in err and "kick" in err
