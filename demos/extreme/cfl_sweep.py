@@ -70,17 +70,31 @@ def scene_with_gap(path: Path, end_time: str, gap: str | None) -> Scene:
     return parse_scene(data, str(path))
 
 
+#: The sweep's name for kick-drift-kick with the viscosity relaxed around each step
+#: (numerics.viscosity_update = "kick").
+KDK_KICK = "kdk-kick"
+
+
+def scheme_label(numerics: Numerics) -> str:
+    """The sweep's name of a scene's scheme: the TS scheme, or :data:`KDK_KICK`."""
+    return KDK_KICK if numerics.viscosity_update == "kick" else numerics.scheme
+
+
 def with_numerics(scene: Scene, *, scheme: str, cfl: float, max_steps: int,
                   viscous_safety: float | None = None) -> Scene:
     """The scene with another scheme, Courant number [-], viscous safety [-] and step cap.
 
-    One frame at the end.
+    One frame at the end. ``scheme`` :data:`KDK_KICK` is kick-drift-kick with the viscosity
+    in the kicks (its viscous safety is then unused); any other puts it in the rates.
 
     ``dataclasses.replace`` skips the scene file's validation, which is what lets a sweep
     go past cfl = 1; the output interval is set to the end time so that the run writes only
     its first and last frames (the sweep measures the integrator, not the output).
     """
-    numerics = dataclasses.replace(scene.numerics, scheme=scheme, cfl=cfl, max_steps=max_steps,
+    kick = scheme == KDK_KICK
+    numerics = dataclasses.replace(scene.numerics, scheme="kdk" if kick else scheme, cfl=cfl,
+                                   max_steps=max_steps,
+                                   viscosity_update="kick" if kick else "rates",
                                    viscous_safety=(scene.numerics.viscous_safety
                                                    if viscous_safety is None else viscous_safety))
     return dataclasses.replace(scene, numerics=numerics, output_interval=scene.end_time)
@@ -149,7 +163,7 @@ def sweep_row(comm: MPI.Comm, scene: Scene, folder: Path, *, gap: str | None, to
     """One run of the sweep as a table row (printed as it finishes, on rank 0)."""
     s = one_run(comm, scene, folder)
     err = s["energy_rel_error"] if s["status"] == "completed" else math.nan
-    row = {"scheme": scene.numerics.scheme, "cfl": scene.numerics.cfl,
+    row = {"scheme": scheme_label(scene.numerics), "cfl": scene.numerics.cfl,
            "viscous_safety": scene.numerics.viscous_safety, "gap": gap,
            "status": s["status"], "diagnosis": s["diagnosis"], "energy_rel_error": err,
            "steps": s["steps"], "sim_time_us": s["sim_time_us"],
@@ -157,7 +171,7 @@ def sweep_row(comm: MPI.Comm, scene: Scene, folder: Path, *, gap: str | None, to
            "particles": s["particles"]}
     row["stable"] = s["status"] == "completed" and err <= tol
     if comm.rank == 0:
-        print(f"  {row['scheme']:>4s} cfl {row['cfl']:<5g} safety {row['viscous_safety']:<4g} "
+        print(f"  {row['scheme']:>8s} cfl {row['cfl']:<5g} safety {row['viscous_safety']:<4g} "
               f"{gap or '':>9s} {s['status']:<10s} "
               f"dE/E {err:9.3e}  {s['steps']:6d} steps  {row['wall_s']:6.1f} s"
               + (f"  [{s['diagnosis']}]" if s["diagnosis"] else ""), flush=True)
@@ -172,7 +186,8 @@ def main() -> None:
                     help="simulated time, with a unit (default 0.3 us: past first contact "
                     "at 0.1 us and the bumper's shock)")
     ap.add_argument("--schemes", nargs="+", default=["kdk", "2a", "4"],
-                    help="kdk (kick-drift-kick) and/or PETSc TS RK types (-ts_rk_type)")
+                    help="kdk (kick-drift-kick), kdk-kick (with the viscosity in the kicks) "
+                         "and/or PETSc TS RK types (-ts_rk_type)")
     ap.add_argument("--viscous-safety", nargs="+", type=float, default=None,
                     help="viscous safety factors [-] to sweep with each CFL (default: the "
                     "scene's)")
