@@ -294,7 +294,8 @@ def plot(path: Path, scene: Scene, rows: list[dict[str, Any]], *, tol: float) ->
         ok = [r for r in mine if r["status"] == "completed"]
         line, = ax.semilogy([r["cfl"] for r in ok], [max(r["energy_rel_error"], 1e-7)
                                                     for r in ok], "o-",
-                            label=f"{scheme}, viscous safety {safety:g}")
+                            label=(scheme if scheme == KDK_KICK
+                                   else f"{scheme}, viscous safety {safety:g}"))
         bad = [r for r in mine if r["status"] != "completed"]
         if bad:
             ax.semilogy([r["cfl"] for r in bad], [0.5] * len(bad), "x", ms=9,
