@@ -24,12 +24,13 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
-from hybrid_fx import diagnostics
+from hybrid_fx import diagnostics, kick_viscosity
 from hybrid_fx.diagnostics import NumericalBlowUp
 from hybrid_fx.eos import eos_arrays, stack_tables
+from hybrid_fx.kick_viscosity import ViscousRecord
 from hybrid_fx.materials import Material
 from hybrid_fx.neighbourhood import Neighbourhood
-from hybrid_fx.particles import deformation, kernels, state, viscous_relaxation
+from hybrid_fx.particles import deformation, kernels, state
 from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.scene import DENSITY_MODELS, VISCOSITY_UPDATES
 from hybrid_fx.step_bounds import StepBounds
@@ -55,26 +56,6 @@ class Dissipation:
     linear: float
     quadratic: float
     conduction: float
-
-
-@dataclass
-class ViscousRecord:
-    """What :meth:`ParticleModel.exact_viscous_heating` needs of an evaluation.
-
-    Attributes:
-        coef: Viscous coefficient of each pair [g/us] (0: not viscous).
-        velocity: Local (owned + halo) velocities the forces were evaluated with [cm/us].
-        dissipation: Owned particles' viscous heating rate at those velocities
-            [Mbar cm3/us].
-        theta_s: Owned particles' theta / X, the temperature per unit X [kK].
-        damping: Owned particles' viscous rate sum_j coef_ij / m_i [1/us].
-    """
-
-    coef: npt.NDArray[np.float64]
-    velocity: npt.NDArray[np.float64]
-    dissipation: npt.NDArray[np.float64]
-    theta_s: npt.NDArray[np.float64]
-    damping: npt.NDArray[np.float64]
 
 
 @dataclass
@@ -353,45 +334,17 @@ class ParticleModel:
 
     def viscous_relaxation(self, y: npt.NDArray[np.float64], duration: float
                            ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-        """A kick's viscous impulses and the entropy-variable change of their heat; collective.
-
-        The limited pair relaxation of :mod:`hybrid_fx.particles.viscous_relaxation` at the
-        velocities of state ``y`` (n, 7), with the pair coefficients of the evaluation that
-        gave the kick's rates (:attr:`viscous`). Returns the owned particles' momentum
-        changes (n, 3) [g cm/us] and dX (n,), the heat credited exactly at fixed density
-        (dX = dE / (m c_v theta_s), :mod:`hybrid_fx.eos`).
-        """
-        rec = self.viscous
-        assert rec is not None, "no evaluation yet"
-        n = self.size_local
-        m = self.particles.mass
-        vd = self.nbr.local(np.column_stack([y[:, 3:6] / m[:, None], rec.damping]))
-        vl, dl = np.ascontiguousarray(vd[:, :3]), np.ascontiguousarray(vd[:, 3])
-        impulse, heat = np.zeros((vl.shape[0], 3)), np.zeros(vl.shape[0])
-        viscous_relaxation.relaxation_impulses(self.nbr.pi, self.nbr.pj, rec.coef, dl,
-                                               duration, vl, m, impulse, heat)
-        return impulse[:n], heat[:n] / (m * self.cv * rec.theta_s)
+        """A kick's viscous impulses and their heat as dX; collective (:mod:`.kick_viscosity`)."""
+        assert self.viscous is not None, "no evaluation yet"
+        return kick_viscosity.relax(self.nbr, self.particles.mass, self.cv, self.viscous, y,
+                                    duration)
 
     def exact_viscous_heating(self, v_mid: npt.NDArray[np.float64], duration: float
                               ) -> npt.NDArray[np.float64]:
-        """The entropy-variable change that makes a kick's viscous heating exact; collective.
-
-        A kick credits each particle D_i * ``duration`` of viscous heat through dX/dt (D_i
-        from the forces' velocities). The kinetic energy the viscous impulses actually
-        remove is their work at the kick's midpoint velocities ``v_mid`` (owned, (n, 3)
-        [cm/us]), half of each pair's to each particle. Returns the owned particles' dX that
-        replaces the one by the other (dX = dE / (m c_v theta_s) exactly, at fixed density:
-        :mod:`hybrid_fx.eos`), from the viscous record of the evaluation that gave the kick's
-        rates (:attr:`viscous`).
-        """
-        rec = self.viscous
-        assert rec is not None, "no evaluation yet"
-        n = self.size_local
-        vm = self.nbr.local(np.ascontiguousarray(v_mid))
-        power = np.zeros(vm.shape[0])
-        kernels.viscous_work(self.nbr.pi, self.nbr.pj, rec.coef, rec.velocity, vm, power)
-        return ((power[:n] - rec.dissipation) * duration
-                / (self.particles.mass * self.cv * rec.theta_s))
+        """A kick's viscous heating made exact, as dX; collective (:mod:`.kick_viscosity`)."""
+        assert self.viscous is not None, "no evaluation yet"
+        return kick_viscosity.exact_heating(self.nbr, self.particles.mass, self.cv,
+                                            self.viscous, v_mid, duration)
 
     def _gradient_density(self, xl: npt.NDArray[np.float64], rho_kernel: npt.NDArray[np.float64]
                           ) -> tuple[npt.NDArray[np.float64], ...]:
