@@ -44,6 +44,11 @@ def main() -> None:
           f"{r['kernel_density_predicted']:.4g}, measured {s['density']:.4g} g/cm3")
     print(f"jump condition: rho0 Us up = {s['momentum_flux_pressure'] * 100:.4g} GPa "
           f"vs particle pressure {s['pressure'] * 100:.4g} GPa")
+    theta = a["temperature"] * 1000.0
+    print(f"temperature [K]: shocked {s['temperature'] * 1000:.4g} ({e['temperature']:+.1%}), "
+          f"the two contact layers median {s['contact_temperature'] * 1000:.4g} "
+          f"({s['contact_temperature'] * 1000 / theta:.2f}x) and max "
+          f"{s['contact_temperature_max'] * 1000:.4g}, against R-H {theta:.4g}")
 
 
 if __name__ == "__main__":

@@ -25,8 +25,12 @@ What is measured, in the centre column of the target.
   reference layers) at t_a (quarter of the target) and t_b (half): Us = -dz_front/dt.
 * Jump-condition check: rho0 Us_sim up_sim, the momentum-flux pressure, against the EOS pressure
   the particles report.
+* Temperatures: the median of the shocked state below the two reference layers at the contact
+  face ("temperature"), and the median and the maximum of those two layers themselves
+  ("contact_temperature", "contact_temperature_max"), where the first contact's viscous
+  heating lands.
 Reference: shock_state(EOS, up = V/2) from the Mie-Grueneisen reference table (pressure,
-density, shock speed).
+density, shock speed, temperature).
 
 Units cm, g, us, Mbar (1 cm/us = 10 km/s). The demo demos/planar_impact.py prints one run;
 ``hybrid-fx verify`` runs it at several resolutions and speeds.
@@ -82,7 +86,7 @@ def _column(sim, comm) -> dict[str, np.ndarray]:
     x0 = ps.x
     keep = (ps.body == 0) & (np.abs(x0[:, 0]) < COLUMN) & (np.abs(x0[:, 1]) < COLUMN)
     local = {"z0": x0[keep, 2], "z": y[keep, 2], "vz": y[keep, 5] / ps.mass[keep],
-             "rho": f.rho[keep], "p": f.pressure[keep]}
+             "rho": f.rho[keep], "p": f.pressure[keep], "theta": f.temperature[keep]}
     parts = comm.allgather(local)
     return {k: np.concatenate([p[k] for p in parts]) for k in local}
 
@@ -141,6 +145,11 @@ def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = 
         raise RuntimeError(f"only {np.count_nonzero(shocked)} shocked particles in the column")
     levels, z_layer, _ = _layers({k: a[shocked] for k, a in col.items()})
     stretch = float(np.polyfit(levels, z_layer, 1)[0]) if levels.size >= 2 else np.nan
+    # The two reference layers at the contact face (a BCC column alternates corner and
+    # centre layers, so two layers are half a cell deep).
+    faces = np.unique(np.round(col["z0"], 9))[-2:]
+    contact = np.round(col["z0"], 9) >= faces[0]
+    interior = shocked & ~contact
     rho0 = ALUMINIUM.density
     sim_state = {
         "pressure": float(np.median(col["p"][shocked])),
@@ -148,12 +157,18 @@ def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = 
         "particle_velocity": float(np.median(u[shocked])),
         "shock_speed": shock_speed,
         "lattice_density": rho0 / stretch,
+        "temperature": float(np.median(col["theta"][interior])),
+        "contact_temperature": float(np.median(col["theta"][contact])),
+        "contact_temperature_max": float(np.max(col["theta"][contact])),
     }
     sim_state["momentum_flux_pressure"] = rho0 * shock_speed * sim_state["particle_velocity"]
 
     rh = shock_state(EquationOfState(ALUMINIUM.reference_table()), v / 2)
     ref = {"pressure": rh.pressure, "density": rh.density,
-           "particle_velocity": rh.particle_velocity, "shock_speed": rh.shock_speed}
+           "particle_velocity": rh.particle_velocity, "shock_speed": rh.shock_speed,
+           "temperature": rh.temperature}
+    rel_error = {k: sim_state[k] / ref[k] - 1.0 for k in ref}
+    rel_error["contact_temperature"] = sim_state["contact_temperature"] / rh.temperature - 1.0
     return {
         "speed_km_s": speed_km_s, "cell_size_cm": cell_size_cm, "ranks": comm.size,
         "cfl": sim.integrator.cfl,
@@ -162,6 +177,6 @@ def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = 
         "lattice_stretch": stretch,
         "kernel_density_predicted": rho0 * (3.0 / (2.0 + stretch**2)) ** 1.5,
         "simulated": sim_state, "rankine_hugoniot": ref,
-        "rel_error": {k: sim_state[k] / ref[k] - 1.0 for k in ref},
+        "rel_error": rel_error,
         "wall_s": comm.allreduce(time.perf_counter() - wall0, op=MPI.MAX),
     }

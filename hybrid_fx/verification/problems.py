@@ -51,7 +51,11 @@ def _sim(comm: MPI.Comm, doc: dict, **numerics: Any):
 def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
                   width: float = 1.6, cfl: float | None = None, density: str | None = None
                   ) -> dict[str, Any]:
-    """Shock speed, peak pressure and compressed (particle and lattice) density errors."""
+    """Shock speed, pressure, density (particle and lattice) and temperature errors.
+
+    "temperature" is the shocked state's below the two contact layers, "contact_temperature"
+    the median of those two layers, each against the Rankine-Hugoniot temperature.
+    """
     from hybrid_fx.verification.planar import measure
 
     r = measure(speed_km_s=speed_km_s, cell_size_cm=cell_size, width_cm=width, cfl=cfl,
@@ -60,7 +64,9 @@ def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
     errors = {"shock_speed": r["rel_error"]["shock_speed"],
               "pressure": r["rel_error"]["pressure"],
               "density": r["rel_error"]["density"],
-              "lattice_density": s["lattice_density"] / ref["density"] - 1.0}
+              "lattice_density": s["lattice_density"] / ref["density"] - 1.0,
+              "temperature": r["rel_error"]["temperature"],
+              "contact_temperature": r["rel_error"]["contact_temperature"]}
     return _result(cell_size, r["particles"], r["wall_s"], errors, steps=r["steps"])
 
 

@@ -60,3 +60,16 @@ def test_shock_speed_against_rankine_hugoniot(result):
     # -8.3% (6.22 vs 6.79 km/s), low because the pressure is low and the front is still
     # steepening. 15% bounds a wave travelling at the wrong speed (e.g. c0 or 2 c0).
     assert abs(result["rel_error"]["shock_speed"]) < 0.15
+
+
+def test_shocked_temperature_against_rankine_hugoniot(result):
+    # The shocked state below the two contact layers: measured 576 K against the EOS's
+    # Rankine-Hugoniot 486 K (+18.5%: the viscosity's entropy on top of the shock's). The
+    # two layers at the contact face, where first contact's viscous heating lands, are
+    # hotter still (measured median 3540 K, 7.3x, maximum 6266 K: Noh's wall heating, far
+    # above what issue 12 bounds, a factor of 2). A temperature below the R-H value, or the
+    # contact cooler than the interior, would mean the entropy accounting changed.
+    s, e = result["simulated"], result["rel_error"]
+    assert 0.0 < e["temperature"] < 0.35
+    assert s["contact_temperature_max"] >= s["contact_temperature"] > s["temperature"]
+    assert e["contact_temperature"] > 1.0
