@@ -14,7 +14,7 @@ from hybrid_fx.solvers.verlet import KickDriftKick
 BLOCK = 7
 
 
-def advance(rhs, y0, *, dt, steps, mass=1.0):
+def advance(rhs, y0, *, dt, steps, mass=1.0, relax=None):
     """Run the KDK TS on one local block from y0; returns the states after each step."""
     from petsc4py import PETSc
 
@@ -27,7 +27,7 @@ def advance(rhs, y0, *, dt, steps, mass=1.0):
 
     ts = PETSc.TS().create(PETSc.COMM_SELF)
     ts.setType(PETSc.TS.Type.PYTHON)
-    ts.setPythonContext(KickDriftKick(np.full(n, mass), block=BLOCK))
+    ts.setPythonContext(KickDriftKick(np.full(n, mass), block=BLOCK, relax=relax))
     ts.setRHSFunction(f, x.duplicate())
     ts.setSolution(x)
     ts.setTime(0.0)
@@ -93,3 +93,29 @@ def test_pure_damping_is_stable_below_k_dt_of_1_and_unstable_above(k_dt, grows):
     assert (final > 1.0) == grows
     if not grows:
         assert final < 1e-3
+
+
+def test_a_relaxation_wraps_each_step_and_the_prediction_repeats_it():
+    # Given no force and a relaxation hook p -> p exp(-k tau), When 10 steps of dt are
+    # taken, Then p = exp(-k t) to round-off (the hook ran for dt/2 before and after each
+    # step and nothing else moved p), and each evaluation saw the momentum predicted by
+    # repeating the opening relaxation: p_open + (p_open - p_start).
+    k, dt = 3.0, 0.1
+    seen = []
+
+    def relax(y, duration):
+        change = np.zeros_like(y)
+        change[:, 3:6] = y[:, 3:6] * np.expm1(-k * duration)
+        y[:, 3:] += change[:, 3:]
+        return change
+
+    def rhs(t, y):
+        seen.append(y[0, 3])
+        return oscillator(stiffness=0.0)(t, y) * np.array([1, 1, 1, 1, 1, 1, 0])
+
+    ys = advance(rhs, start(c=0.0, p=1.0), dt=dt, steps=10, relax=relax)
+    assert ys[-1, 0, 3] == pytest.approx(np.exp(-k * 1.0), rel=1e-12)
+    half = np.exp(-k * dt / 2)
+    # seen[0]: the opening evaluation at the start; seen[1]: step 1's prediction.
+    assert seen[0] == 1.0
+    assert seen[1] == pytest.approx(2 * half - 1.0, rel=1e-12)
