@@ -147,8 +147,8 @@ def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = 
     stretch = float(np.polyfit(levels, z_layer, 1)[0]) if levels.size >= 2 else np.nan
     # The two reference layers at the contact face (a BCC column alternates corner and
     # centre layers, so two layers are half a cell deep).
-    faces = np.unique(np.round(col["z0"], 9))[-2:]
-    contact = np.round(col["z0"], 9) >= faces[0]
+    z0 = np.round(col["z0"], 9)
+    contact = z0 >= np.unique(z0)[-2]
     interior = shocked & ~contact
     rho0 = ALUMINIUM.density
     sim_state = {

@@ -55,6 +55,24 @@ def jittered_block(cells, seed):
     return b, x, rng.normal(0, 0.1, x.shape), rng
 
 
+def viscous_block(seed):
+    """Approaching particles with viscosity only (a = 0), through :func:`kernels.pair_forces`.
+
+    Returns pi, pj, each pair's viscous coefficient, the damping, v, mass, the viscous
+    forces and the dissipation.
+    """
+    b, x, v, rng = jittered_block(3, seed=seed)
+    n = len(x)
+    _, (pi, pj, r0) = density(b, x)
+    mass = rng.uniform(0.5e-3, 1.5e-3, n)
+    force, diss, heat, closing, damping = np.zeros((n, 3)), *(np.zeros(n) for _ in range(4))
+    coef = np.zeros(len(pi))
+    kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, np.zeros(n),
+                        np.zeros(n), mass, np.full(n, 0.5), np.ones(n), np.full(n, 0.009),
+                        0.5, 1.0, 0.0, 1.0, force, diss, heat, closing, damping, coef)
+    return pi, pj, coef, damping, v, mass, force, diss
+
+
 def test_density_is_exactly_rho0_at_rest():
     # Given a BCC block at rest, Then every particle has rho0 (eq 5 is silent: next lattice
     # neighbours are 2/sqrt(3) times further than the eq 5 support).
@@ -127,20 +145,12 @@ def test_viscous_work_at_the_kick_midpoint_is_the_kinetic_energy_the_kick_remove
     # the viscous work at the kick's midpoint velocities times dt, to round-off (the exact
     # heating of the kick-drift-kick scheme), whereas the dissipation at the forces' own
     # velocities differs from it at first order in dt.
-    b, x, v, rng = jittered_block(3, seed=3)
-    n = len(x)
-    _, (pi, pj, r0) = density(b, x)
-    mass = rng.uniform(0.5e-3, 1.5e-3, n)
-    force, diss, heat, closing, damping = np.zeros((n, 3)), *(np.zeros(n) for _ in range(4))
-    coef = np.zeros(len(pi))
-    kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, np.zeros(n),
-                        np.zeros(n), mass, np.full(n, 0.5), np.ones(n), np.full(n, 0.009),
-                        0.5, 1.0, 0.0, 1.0, force, diss, heat, closing, damping, coef)
+    pi, pj, coef, damping, v, mass, force, diss = viscous_block(seed=3)
     dt = 0.3 / damping.max()
     p0 = mass[:, None] * v
     p1 = p0 + dt * force
     lost = 0.5 * (np.sum(p0**2, axis=1) - np.sum(p1**2, axis=1)) / mass
-    power = np.zeros(n)
+    power = np.zeros(len(mass))
     kernels.viscous_work(pi, pj, coef, v, 0.5 * (p0 + p1) / mass[:, None], power)
     assert power.sum() * dt == pytest.approx(lost.sum(), rel=1e-12)
     assert abs(diss.sum() * dt / lost.sum() - 1.0) > 0.01

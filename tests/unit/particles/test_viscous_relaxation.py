@@ -3,22 +3,14 @@
 import numpy as np
 import pytest
 
-from hybrid_fx.particles import kernels, viscous_relaxation
+from hybrid_fx.particles import viscous_relaxation
 from tests.conftest import one_and_three_threads
-from tests.unit.particles.test_kernels import BETA, density, jittered_block
+from tests.unit.particles.test_kernels import viscous_block as kernel_viscous_block
 
 
 def viscous_block(seed=3):
-    """Approaching particles with viscosity only: pairs, coefficients, damping, v, mass."""
-    b, x, v, rng = jittered_block(3, seed=seed)
-    n = len(x)
-    _, (pi, pj, r0) = density(b, x)
-    mass = rng.uniform(0.5e-3, 1.5e-3, n)
-    force, diss, heat, closing, damping = np.zeros((n, 3)), *(np.zeros(n) for _ in range(4))
-    coef = np.zeros(len(pi))
-    kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, np.zeros(n),
-                        np.zeros(n), mass, np.full(n, 0.5), np.ones(n), np.full(n, 0.009),
-                        0.5, 1.0, 0.0, 1.0, force, diss, heat, closing, damping, coef)
+    """The kernels' viscous block: pairs, coefficients, damping, v, mass, viscous forces."""
+    pi, pj, coef, damping, v, mass, force, _ = kernel_viscous_block(seed)
     assert np.count_nonzero(coef) > 50
     return pi, pj, coef, damping, v, mass, force
 
