@@ -53,6 +53,8 @@ def main() -> None:
     ap.add_argument("--end-time", type=float, default=8.0, help="end time [us]")
     ap.add_argument("--max-level", type=int, default=6, help="largest bin [-]")
     ap.add_argument("--every", type=int, default=10, help="sample every this many steps")
+    ap.add_argument("--viscosity-update", choices=("rates", "kick"),
+                    help="replaces the scene's numerics.viscosity_update")
     ap.add_argument("--json", type=Path, help="write the samples here")
     args = ap.parse_args()
 
@@ -68,7 +70,8 @@ def main() -> None:
         raise SystemExit("step_bins_potential.py runs on one rank (the limiter here is local)")
     folder = Path(tempfile.mkdtemp(prefix="hfx_bins_"))
     scene = load_scene(args.scene or shot_scene_file(folder, cell_size=f"{args.cell_size} mm",
-                                                     end_time=f"{args.end_time} us"))
+                                                     end_time=f"{args.end_time} us"),
+                       viscosity_update=args.viscosity_update)
     sim = set_up(MPI.COMM_WORLD, scene)
     model, integ = sim.model, sim.integrator
     samples = []

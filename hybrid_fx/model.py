@@ -132,8 +132,8 @@ class ParticleModel:
             terms = ElementTerms(comm, particles, materials)
             if comm.allreduce(terms.size_local) > 0:
                 self.elements = terms
-        self._shear_c2 = (self.elements.wave_speed_squared_shear() if self.elements
-                          else np.zeros(particles.size_local))
+        self._shear_c2 = np.zeros(particles.size_local)
+        self._shear_version = -1  # the element state version _shear_c2 was computed at
 
     # -- state layout ------------------------------------------------------------------
     @property
@@ -295,13 +295,13 @@ class ParticleModel:
             a_ref_l = a_l
         nl = xl.shape[0]
         force = np.zeros((nl, 3))
-        diss, heat, closing, damping = (np.zeros(nl) for _ in range(4))
+        diss, heat, closing, damping, touching = (np.zeros(nl) for _ in range(5))
         visc_coef = np.zeros(nb.pi.shape[0])
         d = self.dissipation
         kernels.pair_forces(nb.pi, nb.pj, nb.r0, xl, vl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                             a_l, a_ref_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic,
                             d.conduction, nb.kernel_reach, force, diss, heat, closing,
-                            damping, visc_coef,
+                            damping, visc_coef, touching,
                             viscous_force=self.viscosity_update == "rates")
         if self.density == "deformation_gradient":
             deformation.bond_forces(nb.pi, nb.pj, nb.r0, xl, nb.x0, g_l, q_l, force)
@@ -310,10 +310,20 @@ class ParticleModel:
             force[:n] += self.element_force
         self.fields = Fields(rho_o, p, theta, c, u)
         # Elements add the shear wave speed: c^2 + 4/3 mu / rho0.
-        c_wave = np.sqrt(c * c + self._shear_c2) if self.elements is not None else c
+        # A particle with no force-carrying pair and no intact element is free: its sound
+        # speed bounds nothing (hot free debris set the shot's step, docs/stability.md).
+        if self.elements is not None:
+            if self._shear_version != self.elements.state_version:  # the same on all ranks
+                # Failed and damaged elements carry less shear wave: the bound follows them.
+                self._shear_c2 = self.elements.wave_speed_squared_shear()
+                self._shear_version = self.elements.state_version
+            c_wave = np.sqrt(c * c + self._shear_c2)
+            touching[:n] = np.maximum(touching[:n], self._shear_c2 > 0.0)
+        else:
+            c_wave = c
         wave, rate = self.particle_wave, self.particle_rate
         kernels.particle_step_bounds(self.particles.h, self.particles.rho0, rho_o, c_wave,
-                                     closing, damping, wave, rate)
+                                     closing, damping, touching, wave, rate)
         travel = 0.5 * nb.skin / np.sqrt(vmax2) if vmax2 > 0.0 else np.inf
         self.bounds.tighten(wave=float(wave.min(initial=np.inf)),
                             rate=float(rate.min(initial=np.inf)), travel=travel)

@@ -80,6 +80,16 @@ def _element_means(conn, values, out):
         out[e] = s / 9.0
 
 
+@numba.njit(cache=True)
+def _node_max(conn, values, keep, out):
+    """out[k, 0] = max(out[k, 0], values[e]) over the kept elements e with node k; in place."""
+    for e in range(conn.shape[0]):
+        if keep[e]:
+            for k in range(conn.shape[1]):
+                if values[e] > out[conn[e, k], 0]:
+                    out[conn[e, k], 0] = values[e]
+
+
 def _steps(*, history_max, threshold, n_f, damage):
     """Eq 23-24 fixed-steps increment with a per-element n_f (rounded to whole steps)."""
     met = np.asarray(history_max) > np.asarray(threshold)
@@ -179,6 +189,9 @@ class ElementTerms:
         self._evaluated: tuple[npt.NDArray[np.float64], tuple] | None = None
         self.plastic_work = 0.0
         self.damage_energy = 0.0
+        #: Counts the changes of the element state (inelastic updates, restores), the same
+        #: on every rank: what depends on the state only can be kept until it moves.
+        self.state_version = 0
 
     @property
     def size_local(self) -> int:
@@ -430,6 +443,7 @@ class ElementTerms:
         self._cached = (x.copy(), np.ascontiguousarray(summed[:, :3]),
                         float((keep2 * e2).sum() + (keep1 * e1).sum()))
         self._drop_failed()
+        self.state_version += 1
         return np.ascontiguousarray(summed[:, 3])
 
     def checkpoint(self) -> tuple[npt.NDArray[np.int64], dict[str, npt.NDArray[np.float64]]]:
@@ -462,6 +476,7 @@ class ElementTerms:
         self.max_tension = max_tension
         self._cached = self._evaluated = None
         self._drop_failed(now=True)
+        self.state_version += 1
 
     def frame(self, x: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.int64], dict]:
         """Keys and output fields of the intact elements at positions x; collective.
@@ -490,9 +505,23 @@ class ElementTerms:
         }
 
     def wave_speed_squared_shear(self) -> npt.NDArray[np.float64]:
-        """Per owned particle, 4/3 mu / rho0 of its strength material (0 without) [cm2/us2]."""
-        out = np.zeros(self.particles.size_local)
-        owned = self.conn < self.particles.size_local
-        val = np.repeat((4.0 / 3.0 * self.mu)[:, None], 9, axis=1)
-        np.maximum.at(out, self.conn[owned], val[owned])
-        return out / self.particles.rho0
+        """Per owned particle, the shear term of its wave speed [cm2/us2]; collective.
+
+        The largest 4/3 mu (1 - d) / rho0 over the particle's intact elements, on whichever
+        rank they are (a reverse ghost update taking the maximum), and 0 where none is
+        left: a particle whose elements have all failed carries no shear wave, and its step
+        is bounded by its sound speed alone (or, free, by nothing but its approach).
+        """
+        from petsc4py import PETSc
+
+        st = self.state
+        keep = st.active
+        local = np.zeros((self._local_rows, 4))
+        _node_max(self.conn, np.ascontiguousarray(4.0 / 3.0 * self.mu * (1.0 - st.d)), keep,
+                  local)
+        with self._f.localForm() as loc:
+            loc.getArray()[:] = local.ravel()
+        self._f.ghostUpdate(addv=PETSc.InsertMode.MAX,  # type: ignore[arg-type]
+                           mode=PETSc.ScatterMode.REVERSE)  # type: ignore[arg-type]
+        owned = np.array(self._f.getArray(readonly=True), dtype=np.float64).reshape(-1, 4)
+        return owned[:, 0] / self.particles.rho0

@@ -106,7 +106,7 @@ def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
 @numba.njit(cache=True, error_model="numpy")
 def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
                   cv, visc_linear, visc_quadratic, conduction, reach, visc_force, force,
-                  dissipation, heat, closing, damping, visc_coef):
+                  dissipation, heat, closing, damping, visc_coef, touching):
     """:func:`pair_forces` over the pairs [lo, hi); local."""
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
@@ -145,6 +145,8 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass,
                 closing[j] = -approach
         if not active:
             continue
+        touching[i] = 1.0
+        touching[j] = 1.0
         ex /= r
         ey /= r
         ez /= r
@@ -181,7 +183,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass,
 
 def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
                 visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
-                closing, damping, visc_coef, *, viscous_force=True):
+                closing, damping, visc_coef, touching, *, viscous_force=True):
     """Conservative, viscous and conduction terms of every pair; local.
 
     Args (arrays of owned + halo particles unless noted):
@@ -205,6 +207,10 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
             step must stay below its inverse.
         visc_coef: (pairs,) zeros in; receives each viscous pair's coefficient coef_ij
             [g/us], for :func:`viscous_work`.
+        touching: (n,) zeros in; set to 1 for each particle with a pair that carries a
+            force (a compressed reference pair, or a contact pair within eq 5's support):
+            only such a particle's sound speed bounds its step
+            (:func:`particle_step_bounds`).
         viscous_force: Add the viscous forces to ``force`` (False: the kicks apply the
             viscosity themselves, :mod:`.viscous_relaxation`; the coefficients, damping and
             dissipation are still computed).
@@ -215,26 +221,26 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
     if nt == 1:
         _forces_range(0, m, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
                       cv, visc_linear, visc_quadratic, conduction, reach, vf, force,
-                      dissipation, heat, closing, damping, visc_coef)
+                      dissipation, heat, closing, damping, visc_coef, touching)
     else:
         _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
                         cv, visc_linear, visc_quadratic, conduction, reach, vf, force,
-                        dissipation, heat, closing, damping, visc_coef)
+                        dissipation, heat, closing, damping, visc_coef, touching)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
                     visc_linear, visc_quadratic, conduction, reach, visc_force, force,
-                    dissipation, heat, closing, damping, visc_coef):
+                    dissipation, heat, closing, damping, visc_coef, touching):
     m = pi.shape[0]
     n = force.shape[0]
     fbuf = np.zeros((nt, n, 3))
-    sbuf = np.zeros((nt, 4, n))  # dissipation, heat, closing, damping
+    sbuf = np.zeros((nt, 5, n))  # dissipation, heat, closing, damping, touching
     for t in numba.prange(nt):
         lo, hi = chunk(m, t, nt)
         _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
                       cv, visc_linear, visc_quadratic, conduction, reach, visc_force, fbuf[t],
-                      sbuf[t, 0], sbuf[t, 1], sbuf[t, 2], sbuf[t, 3], visc_coef)
+                      sbuf[t, 0], sbuf[t, 1], sbuf[t, 2], sbuf[t, 3], visc_coef, sbuf[t, 4])
     for i in numba.prange(n):
         for t in range(nt):
             for d in range(3):
@@ -244,6 +250,8 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c
             if sbuf[t, 2, i] > closing[i]:
                 closing[i] = sbuf[t, 2, i]
             damping[i] += sbuf[t, 3, i]
+            if sbuf[t, 4, i] > touching[i]:
+                touching[i] = sbuf[t, 4, i]
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -298,12 +306,15 @@ def _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def particle_step_bounds(h, rho0, rho, c, closing, damping, wave, rate):
+def particle_step_bounds(h, rho0, rho, c, closing, damping, touching, wave, rate):
     """Each owned particle's wave and viscous-rate step bounds [us]; local.
 
     Fills ``wave`` and ``rate`` (one per owned particle, their length sets how many):
     wave_i = l_i / (c_i + 2 w_i), with the compressed spacing l_i = h_i (rho0_i/rho_i)^(1/3),
-    the sound speed c_i and the fastest approach w_i of a listed neighbour; and
+    the sound speed c_i and the fastest approach w_i of a listed neighbour; the sound speed
+    counts only where ``touching_i`` > 0 (the particle has a pair carrying a force or an
+    intact element: a free particle carries no wave, whatever its temperature, and only its
+    approach to others bounds its step); and
     rate_i = 1 / (2 damping_i), row i of the Gershgorin bound on the inverse of the
     viscosity's largest rate (:mod:`hybrid_fx.step_bounds`). Either is inf where nothing
     bounds it. Their minima are the global step's bounds; per particle they are what step
@@ -311,6 +322,6 @@ def particle_step_bounds(h, rho0, rho, c, closing, damping, wave, rate):
     """
     for i in range(wave.shape[0]):
         ell = h[i] * (rho0[i] / rho[i]) ** (1.0 / 3.0)
-        ceff = c[i] + CLOSING_WEIGHT * closing[i]
+        ceff = (c[i] if touching[i] > 0.0 else 0.0) + CLOSING_WEIGHT * closing[i]
         wave[i] = ell / ceff if ceff > 0.0 else np.inf
         rate[i] = 1.0 / (2.0 * damping[i]) if damping[i] > 0.0 else np.inf

@@ -71,7 +71,7 @@ def test_particle_bounds_are_the_formulas_and_their_minima_the_global_step():
     c[0] = closing[0] = 0.0   # nothing moves: unbounded
     damping[:3] = 0.0          # not damped: unbounded
     wave, rate = np.empty(n), np.empty(n)
-    kernels.particle_step_bounds(h, rho0, rho, c, closing, damping, wave, rate)
+    kernels.particle_step_bounds(h, rho0, rho, c, closing, damping, np.ones(n), wave, rate)
     ell = h * (rho0 / rho) ** (1 / 3)
     with np.errstate(divide="ignore"):
         np.testing.assert_allclose(wave[1:], ell[1:] / (c[1:] + 2 * closing[1:]), rtol=1e-14)

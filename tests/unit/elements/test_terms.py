@@ -198,3 +198,31 @@ def test_inelastic_update_reusing_the_evaluations_kinematics_equals_recomputing_
     assert np.array_equal(reusing.integrator.state(), recomputing.integrator.state())
     assert reusing.model.elements.totals() == recomputing.model.elements.totals()
     assert recomputing.model.elements.totals()["plastic_work"] > 0
+
+
+def test_shear_wave_term_follows_the_intact_elements_on_every_rank():
+    # Given the blocks (0.1 cm cells, corner planes at x = -0.3, -0.2, ..., 0.3), Then every
+    # particle carries the shear term 4/3 mu / rho0 of its intact elements, on whichever rank
+    # they are (a corner owned here may sit only in the other rank's cells). When every
+    # element with its centre at x < 0 fails, Then the particles left of x = 0 carry none (a
+    # free or hydrodynamic particle's wave bound is its sound speed alone), those from the
+    # plane x = 0 on still do; When the rest is half damaged, their term halves with (1 - d).
+    comm = MPI.COMM_WORLD
+    sim = set_up(comm, parse_scene(plate_scene()))
+    terms, x = sim.model.elements, sim.model.particles.x
+    rho0 = sim.model.particles.rho0
+    full = 4.0 / 3.0 * terms.mu[0] / rho0
+    assert np.all(terms.mu == terms.mu[0])
+    np.testing.assert_array_equal(terms.wave_speed_squared_shear(), full)
+    centre_x = terms._ghosted(x)[terms.conn[:, 8], 0]
+    st = terms.state
+    st.d[centre_x < 0] = 1.0
+    st.D[centre_x < 0] = 1.0
+    shear = terms.wave_speed_squared_shear()
+    left = x[:, 0] < -0.01
+    assert comm.allreduce(int(left.sum())) > 0 and comm.allreduce(int((~left).sum())) > 0
+    assert np.all(shear[left] == 0.0)
+    np.testing.assert_array_equal(shear[~left], full[~left])
+    st.d[centre_x >= 0] = 0.5
+    np.testing.assert_allclose(terms.wave_speed_squared_shear()[~left], 0.5 * full[~left],
+                               rtol=1e-15)

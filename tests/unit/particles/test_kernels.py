@@ -69,7 +69,8 @@ def viscous_block(seed):
     coef = np.zeros(len(pi))
     kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, np.zeros(n),
                         np.zeros(n), mass, np.full(n, 0.5), np.ones(n), np.full(n, 0.009),
-                        0.5, 1.0, 0.0, 1.0, force, diss, heat, closing, damping, coef)
+                        0.5, 1.0, 0.0, 1.0, force, diss, heat, closing, damping, coef,
+                        np.zeros(n))
     return pi, pj, coef, damping, v, mass, force, diss
 
 
@@ -115,6 +116,37 @@ def test_contact_kernel_between_bodies_is_linear_in_gap():
     assert rho[1] == pytest.approx(8.0 + 2.7 * BETA * (1 - 0.03 / 0.04))
 
 
+def test_only_pairs_that_carry_a_force_mark_their_particles_as_touching():
+    # Given a contact pair inside eq 5's support (0, 1), one approaching from just outside it
+    # but within the kernel reach (2, 3), and a lone particle (4), all hot (large sound
+    # speed), When the pair forces run, Then only 0 and 1 are touching; 2 and 3 still see
+    # each other's approach (closing), so their wave bound is l / (2 w) and the lone
+    # particle's is unbounded, however hot.
+    h = np.full(5, 0.02)
+    x = np.array([[0.0, 0, 0], [0.035, 0, 0], [1.0, 0, 0], [1.042, 0, 0], [3.0, 0, 0]])
+    v = np.zeros((5, 3))
+    v[2, 0], v[3, 0] = 0.05, -0.05
+    pi, pj, r0 = (np.array([0, 2], np.int32), np.array([1, 3], np.int32), np.zeros(2))
+    n = 5
+    a = np.full(n, 1e-4)
+    force, diss, heat, closing, damping, touching = (np.zeros((n, 3)),
+                                                     *(np.zeros(n) for _ in range(5)))
+    kernels.pair_forces(pi, pj, r0, x, v, np.full(n, RHO0), h, np.ones(n), BETA, a, a,
+                        np.full(n, 1e-3), np.full(n, 2.0), np.ones(n), np.full(n, 0.009),
+                        0.5, 1.0, 0.1, 0.05, force, diss, heat, closing, damping,
+                        np.zeros(2), touching)
+    np.testing.assert_array_equal(touching, [1, 1, 0, 0, 0])
+    assert closing[2] == closing[3] == pytest.approx(0.1)
+    assert np.all(force[2:] == 0.0)
+    wave, rate = np.empty(n), np.empty(n)
+    rho = np.full(n, RHO0)
+    kernels.particle_step_bounds(h, rho, rho, np.full(n, 2.0), closing, damping, touching,
+                                 wave, rate)
+    np.testing.assert_allclose(wave[:2], h[:2] / 2.0)  # touching, at rest: l / c
+    np.testing.assert_allclose(wave[2:4], h[2:4] / (2 * 0.1))
+    assert wave[4] == np.inf
+
+
 def test_pair_forces_conserve_momentum_and_dissipate():
     # Given random compressed particles with random velocities and viscosity on,
     # Then forces sum to zero (round-off) and every pair's dissipation is >= 0.
@@ -127,7 +159,8 @@ def test_pair_forces_conserve_momentum_and_dissipate():
     coef = np.zeros(len(pi))
     kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, a, mass,
                         np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009),
-                        0.5, 1.0, 0.1, 1.0, force, diss, heat, closing, damping, coef)
+                        0.5, 1.0, 0.1, 1.0, force, diss, heat, closing, damping, coef,
+                        np.zeros(n))
     scale = np.abs(force).sum()
     assert scale > 0
     np.testing.assert_allclose(force.sum(axis=0), 0.0, atol=1e-14 * scale)
@@ -175,7 +208,8 @@ def test_threaded_pair_passes_agree_with_one_thread_to_round_off():
 
     one, three = one_and_three_threads(
         kernels._forces_range, kernels._forces_threads, len(pi), common,
-        lambda: (np.zeros((n, 3)), *(np.zeros(n) for _ in range(4)), np.zeros(len(pi))))
+        lambda: (np.zeros((n, 3)), *(np.zeros(n) for _ in range(4)), np.zeros(len(pi)),
+                 np.zeros(n)))
     assert np.abs(one[0]).sum() > 0 and one[1].sum() > 0
     for p, q in zip(one, three, strict=True):
         np.testing.assert_allclose(q, p, rtol=1e-12, atol=1e-14 * np.abs(p).max())
