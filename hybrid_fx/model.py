@@ -312,6 +312,10 @@ class ParticleModel:
         # Elements add the shear wave speed: c^2 + 4/3 mu / rho0.
         # A particle with no force-carrying pair and no intact element is free: its sound
         # speed bounds nothing (hot free debris set the shot's step, docs/stability.md).
+        if self.density == "deformation_gradient":
+            # rho_F can exceed rho0 with every bond stretched (a lateral stretch): it carries
+            # force through the bond terms whether or not a pair is compressed.
+            touching[:n] = np.maximum(touching[:n], rho_f > 0.0)
         if self.elements is not None:
             if self._shear_version != self.elements.state_version:  # the same on all ranks
                 # Failed and damaged elements carry less shear wave: the bound follows them.
