@@ -109,9 +109,8 @@ class ParticleModel:
                                  usable=np.zeros(particles.size_local, dtype=bool))
         self.evaluations = 0
         #: Step bounds found by the evaluations since the last :meth:`take_step_bounds`.
-        #: The skin travel bound, the skin over a bound on any two particles' relative
-        #: speed, keeps a body in free flight from jumping from outside the neighbour
-        #: lists deep into contact within one step (the CFL bound knows only cold
+        #: The skin travel bound keeps a body in free flight from jumping from outside the
+        #: neighbour lists deep into contact within one step (the CFL bound knows only cold
         #: sound speeds until contact; at 70 km/s that step put 3.7% of the energy in,
         #: docs/stability.md).
         self.bounds = StepBounds()
@@ -250,7 +249,7 @@ class ParticleModel:
         x = np.ascontiguousarray(y[:, :3])
         m = self.particles.mass
         v = np.empty((n, 3))
-        state.velocities(y, m, v)
+        vmax2 = state.velocities(y, m, v)
         diagnostics.check_finite(self.comm, t, y, self.particles, last_x=self._last_x,
                                  first_bad_field=self.first_bad_field)
         nb.update(x)
@@ -329,8 +328,7 @@ class ParticleModel:
         wave, rate = self.particle_wave, self.particle_rate
         kernels.particle_step_bounds(self.particles.h, self.particles.rho0, rho_o, c_wave,
                                      closing, damping, touching, wave, rate)
-        closing_bound = self._relative_speed_bound(v)
-        travel = nb.skin / closing_bound if closing_bound > 0.0 else np.inf
+        travel = 0.5 * nb.skin / np.sqrt(vmax2) if vmax2 > 0.0 else np.inf
         self.bounds.tighten(wave=float(wave.min(initial=np.inf)),
                             rate=float(rate.min(initial=np.inf)), travel=travel)
         if not self.first_bad_field:
@@ -347,18 +345,6 @@ class ParticleModel:
         state.pack_rates(v, force, heating, heat, m, self.cv, theta, y, _X_MIN, out, theta_s)
         self.viscous = ViscousRecord(visc_coef, vl, diss[:n], theta_s, damping[:n])
         return out
-
-    def _relative_speed_bound(self, v: npt.NDArray[np.float64]) -> float:
-        """An upper bound on max_ij |v_i - v_j| over all ranks [cm/us]; collective.
-
-        The smaller of twice the fastest speed and the diagonal of the velocities' bounding
-        box (as the lists' rebuild test bounds relative displacements): the same in every
-        frame, and for ranks' exact maxima the same on any number of ranks.
-        """
-        local, extent = np.empty(7), np.empty(7)
-        state.displacement_extent(v, np.zeros_like(v), local)
-        self.comm.Allreduce(local, extent, op=MPI.MAX)
-        return state.relative_displacement_bound(extent)
 
     def viscous_relaxation(self, y: npt.NDArray[np.float64], duration: float
                            ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:

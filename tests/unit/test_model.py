@@ -248,27 +248,3 @@ def test_a_stiff_viscosity_in_the_kicks_runs_at_the_wave_step():
     assert "rate" not in integ.bound_counts
     assert max(ratios) > 10 * 0.6 * 0.5  # the explicit bound: dt D <= safety / 2
     assert abs(e1 - e0) / e0 < 1e-2
-
-
-def test_the_skin_travel_bound_is_the_same_in_every_frame():
-    # Given the blocks (flyer at 500 m/s onto the target at rest), Then the travel bound is
-    # the skin over their closing speed (0.05 cm/us), not over twice the fastest speed; When
-    # every particle gets the same extra velocity (another frame), Then it is unchanged
-    # (to round-off: the bounding box of the velocities moves, its size does not); and with
-    # everything at rest there is none.
-    comm = MPI.COMM_WORLD
-    sim = set_up(comm, parse_scene(plate_scene()))
-    model, y = sim.model, sim.integrator.state()
-
-    def travel(state):
-        model.rates(0.0, state)
-        return model.take_step_bounds().travel
-
-    skin = model.nbr.skin
-    assert travel(y) == pytest.approx(skin / 0.05, rel=1e-12)
-    moved = y.copy()
-    moved[:, 3:6] += model.particles.mass[:, None] * np.array([0.3, -0.2, 0.45])
-    assert travel(moved) == pytest.approx(skin / 0.05, rel=1e-12)
-    still = y.copy()
-    still[:, 3:6] = 0.0
-    assert travel(still) == np.inf
