@@ -234,13 +234,18 @@ class ElementTerms:
         with self._xv.localForm() as loc:
             return loc.getArray(readonly=True).reshape(-1, 3).copy()
 
-    def _reverse_add(self, local: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-        """Sum owned + ghost rows (m, 4) onto owners; returns owned rows (n, 4); collective."""
+    def _reverse_add(self, local: npt.NDArray[np.float64], *, largest: bool = False
+                     ) -> npt.NDArray[np.float64]:
+        """Sum owned + ghost rows (m, 4) onto owners; returns owned rows (n, 4); collective.
+
+        ``largest``: keep the largest of the owner's and the ghosts' values instead of their sum.
+        """
         from petsc4py import PETSc
 
         with self._f.localForm() as loc:
             loc.getArray()[:] = local.ravel()
-        self._f.ghostUpdate(addv=PETSc.InsertMode.ADD,  # type: ignore[arg-type]
+        mode = PETSc.InsertMode.MAX if largest else PETSc.InsertMode.ADD
+        self._f.ghostUpdate(addv=mode,  # type: ignore[arg-type]
                            mode=PETSc.ScatterMode.REVERSE)  # type: ignore[arg-type]
         return np.array(self._f.getArray(readonly=True), dtype=np.float64).reshape(-1, 4)
 
@@ -512,16 +517,8 @@ class ElementTerms:
         left: a particle whose elements have all failed carries no shear wave, and its step
         is bounded by its sound speed alone (or, free, by nothing but its approach).
         """
-        from petsc4py import PETSc
-
         st = self.state
-        keep = st.active
         local = np.zeros((self._local_rows, 4))
-        _node_max(self.conn, np.ascontiguousarray(4.0 / 3.0 * self.mu * (1.0 - st.d)), keep,
-                  local)
-        with self._f.localForm() as loc:
-            loc.getArray()[:] = local.ravel()
-        self._f.ghostUpdate(addv=PETSc.InsertMode.MAX,  # type: ignore[arg-type]
-                           mode=PETSc.ScatterMode.REVERSE)  # type: ignore[arg-type]
-        owned = np.array(self._f.getArray(readonly=True), dtype=np.float64).reshape(-1, 4)
-        return owned[:, 0] / self.particles.rho0
+        _node_max(self.conn, np.ascontiguousarray(4.0 / 3.0 * self.mu * (1.0 - st.d)),
+                  st.active, local)
+        return self._reverse_add(local, largest=True)[:, 0] / self.particles.rho0
