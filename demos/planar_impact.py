@@ -12,6 +12,7 @@ import argparse
 from mpi4py import MPI
 
 import hybrid_fx  # noqa: F401  (sets up the DOLFINx wheel before dolfinx/petsc4py)
+from hybrid_fx.scene import DENSITY_MODELS
 from hybrid_fx.verification.planar import WIDTH, measure
 
 
@@ -21,7 +22,7 @@ def main() -> None:
     ap.add_argument("--cell-size", type=float, default=0.05, help="hex edge [cm]")
     ap.add_argument("--width", type=float, default=WIDTH, help="plate lateral size [cm]")
     ap.add_argument("--cfl", type=float, default=None, help="Courant number (default: 0.3)")
-    ap.add_argument("--density", choices=["kernel", "deformation_gradient"], default=None,
+    ap.add_argument("--density", choices=list(DENSITY_MODELS), default=None,
                     help="reference-density model (default: the scene default, kernel)")
     args = ap.parse_args()
     r = measure(speed_km_s=args.speed, cell_size_cm=args.cell_size, width_cm=args.width,

@@ -31,6 +31,7 @@ from hybrid_fx.kick_viscosity import ViscousRecord
 from hybrid_fx.materials import Material
 from hybrid_fx.neighbourhood import Neighbourhood
 from hybrid_fx.particles import deformation, kernels, state
+from hybrid_fx.particles.stencil_density import STENCIL_FORMS, StencilDensity
 from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.scene import DENSITY_MODELS, VISCOSITY_UPDATES
 from hybrid_fx.step_bounds import StepBounds
@@ -98,8 +99,10 @@ class ParticleModel:
         #: The first non-finite derived field seen (text for the blow-up diagnosis), or "".
         self.first_bad_field = ""
         self._last_x: npt.NDArray[np.float64] | None = None  # positions at the last evaluation
-        # A^-1 and usable stencils of the deformation-gradient density, set at rest.
-        self._a_inv: npt.NDArray[np.float64] | None = None
+        # The stencil of the deformation-gradient densities, found at rest (None: eq 4).
+        self.stencil: StencilDensity | None = None
+        #: Owned particles whose stencil term counted at the last evaluation.
+        self.gradient_density_count = 0
         self.comm = comm
         self.particles = particles
         self.dissipation = dissipation
@@ -186,7 +189,7 @@ class ParticleModel:
     def _pairs(self, xl: npt.NDArray[np.float64]) -> None:
         nb = self.nbr
         nb.build_pairs(xl)
-        if self.density == "deformation_gradient" and self._a_inv is not None:
+        if self.stencil is not None:
             nb.r0 = deformation.bonded_pairs(nb.pi, nb.pj, nb.r0, nb.x0, nb.columns[2],
                                              nb.body, nb.usable_local)
 
@@ -214,15 +217,11 @@ class ParticleModel:
         n = self.size_local
         self.radii_capped = int(np.count_nonzero(h[:n] < self.particles.h))
         self.particles.h = np.ascontiguousarray(h[:n])
-        if self.density == "deformation_gradient":
+        if self.density in STENCIL_FORMS:
             # A_i = sum D D^T of each owned particle's reference bonds, all present at rest.
-            a_sum = np.zeros((xl.shape[0], 3, 3))
-            count = np.zeros(xl.shape[0], dtype=np.int64)
-            deformation.bond_sums(nb.pi, nb.pj, nb.r0, xl, xl, a_sum, count,
-                                  np.ones(xl.shape[0]))
-            imbalance = deformation.stencil_imbalance(nb.pi, nb.pj, nb.r0, xl)
-            self._a_inv, nb.usable = deformation.stencil_inverse(
-                a_sum[:n], count[:n], self.particles.nhat, imbalance[:n])
+            self.stencil = StencilDensity.at_rest(self.density, nb.pi, nb.pj, nb.r0, xl,
+                                                  size_local=n, nhat=self.particles.nhat)
+            nb.usable = self.stencil.usable
         nb.invalidate()  # halo copies of h are stale: rebuild at the first evaluation
         hl = nb.columns[2]
         touching = (~same) & ((r < 2 * hl[pi]) | (r < 2 * hl[pj]))
@@ -264,10 +263,11 @@ class ParticleModel:
         rho_ref, rho_contact = rho0_l.copy(), np.zeros(xl.shape[0])
         kernels.kernel_density(nb.pi, nb.pj, nb.r0, xl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                                rho_ref, rho_contact)
-        if self.density == "deformation_gradient":
-            rho_f, weighted, excess, f_inv_t = self._gradient_density(xl, rho_ref[:n])
-            rho_o = np.where(rho_f > 0.0, rho_f, rho_ref[:n]) + rho_contact[:n]
-            self.gradient_density_count = int(np.count_nonzero(rho_f))
+        if self.stencil is not None:
+            terms = self.stencil.evaluate(nb.pi, nb.pj, nb.r0, xl, nb.x0, rho_ref[:n],
+                                          nhat=self.particles.nhat, rho0_local=rho0_l)
+            rho_o = terms.rho_ref + rho_contact[:n]
+            self.gradient_density_count = terms.count
         else:
             rho_o = rho_ref[:n] + rho_contact[:n]
         s = self.cv * np.log(np.maximum(y[:, 6], _X_MIN))
@@ -275,19 +275,17 @@ class ParticleModel:
         eos_arrays(self.particles.material, rho_o, s, self.eos_params, self.eos_tables,
                    u, p, theta, c)
         a = m * p / rho_o**2
-        if self.density == "deformation_gradient":
-            # G_i = a_i rho_F F^-T A^-1 (0 where eq 4 holds); eq 4's own terms then drop out.
-            assert self._a_inv is not None
-            g = (a * weighted)[:, None, None] * np.matmul(f_inv_t, self._a_inv)
-            a_ref = np.where(rho_f > 0.0, 0.0, a)
-            act = nb.local(np.column_stack([a, c, theta, a_ref, a * excess, g.reshape(n, 9)]))
+        if self.stencil is not None:
+            # The bond terms' factors G_i and q_i (0 where the stencil term does not count).
+            a_ref, q, g = terms.factors(a)
+            act = nb.local(np.column_stack([a, c, theta, a_ref, q, g]))
         elif self.comm.size > 1:
             act = nb.local(np.column_stack([a, c, theta]))
         if self.density == "kernel" and self.comm.size == 1:
             a_l, c_l, th_l = a, c, theta  # no halo: skip the copies
         else:
             a_l, c_l, th_l = (np.ascontiguousarray(act[:, k]) for k in range(3))
-        if self.density == "deformation_gradient":
+        if self.stencil is not None:
             a_ref_l = np.ascontiguousarray(act[:, 3])
             q_l = np.ascontiguousarray(act[:, 4])
             g_l = np.ascontiguousarray(act[:, 5:14])
@@ -303,7 +301,7 @@ class ParticleModel:
                             d.conduction, nb.kernel_reach, force, diss, heat, closing,
                             damping, visc_coef, touching,
                             viscous_force=self.viscosity_update == "rates")
-        if self.density == "deformation_gradient":
+        if self.stencil is not None:
             deformation.bond_forces(nb.pi, nb.pj, nb.r0, xl, nb.x0, g_l, q_l, force)
         if self.elements is not None:
             self.element_force = self.elements.forces(x)
@@ -312,10 +310,10 @@ class ParticleModel:
         # Elements add the shear wave speed: c^2 + 4/3 mu / rho0.
         # A particle with no force-carrying pair and no intact element is free: its sound
         # speed bounds nothing (hot free debris set the shot's step, docs/stability.md).
-        if self.density == "deformation_gradient":
-            # rho_F can exceed rho0 with every bond stretched (a lateral stretch): it carries
-            # force through the bond terms whether or not a pair is compressed.
-            touching[:n] = np.maximum(touching[:n], rho_f > 0.0)
+        if self.stencil is not None:
+            # The stencil term can carry force with every bond stretched (a lateral
+            # stretch), whether or not a pair is compressed.
+            touching[:n] = np.maximum(touching[:n], terms.active)
         if self.elements is not None:
             if self._shear_version != self.elements.state_version:  # the same on all ranks
                 # Failed and damaged elements carry less shear wave: the bound follows them.
@@ -359,23 +357,6 @@ class ParticleModel:
         assert self.viscous is not None, "no evaluation yet"
         return kick_viscosity.exact_heating(self.nbr, self.particles.mass, self.cv,
                                             self.viscous, v_mid, duration)
-
-    def _gradient_density(self, xl: npt.NDArray[np.float64], rho_kernel: npt.NDArray[np.float64]
-                          ) -> tuple[npt.NDArray[np.float64], ...]:
-        """Owned rho_eff where it exceeds eq 4 (else 0), w rho_F, w (rho_F - rho0), F^-T."""
-        n = self.size_local
-        nb = self.nbr
-        b = np.zeros((xl.shape[0], 3, 3))
-        count = np.zeros(xl.shape[0], dtype=np.int64)
-        w = np.ones(xl.shape[0])
-        deformation.bond_sums(nb.pi, nb.pj, nb.r0, xl, nb.x0, b, count, w)
-        rho_f, weighted, excess = np.zeros(n), np.zeros(n), np.zeros(n)
-        f_inv_t = np.zeros((n, 3, 3))
-        deformation.gradient_density(b[:n], self._a_inv, nb.usable, count[:n],
-                                     self.particles.nhat, w[:n], self.particles.rho0,
-                                     np.ascontiguousarray(rho_kernel), rho_f, weighted, excess,
-                                     f_inv_t)
-        return rho_f, weighted, excess, f_inv_t
 
     def take_step_bounds(self) -> StepBounds:
         """Global step bounds found since the last call, and reset them; collective."""

@@ -63,9 +63,10 @@ SCHEMES = ("kdk", "1fe", "2a", "3", "3bs", "4")
 #: or the block-structured ones of hybrid_fx.geometry.bodies.
 CURVED_BODIES = ("lattice", "blocks")
 
-#: Reference-density choices (numerics.density): the eq 4 kernel, or max(eq 4, rho0 / det F)
-#: with F the least-squares deformation gradient of the reference bonds (docs/method.md).
-DENSITY_MODELS = ("kernel", "deformation_gradient")
+#: Reference-density choices (numerics.density): the eq 4 kernel; max(eq 4, rho0 / det F)
+#: with F the least-squares deformation gradient of the reference bonds; or eq 4 corrected to
+#: be exact under every affine deformation with the same F (docs/method.md).
+DENSITY_MODELS = ("kernel", "deformation_gradient", "affine_corrected")
 
 #: Where the viscosity (eq 27) acts (numerics.viscosity_update): as forces in the rates, with
 #: the viscous rate bound on the step, or as a limited pair relaxation within each kick of
@@ -89,9 +90,11 @@ class Numerics:
         max_steps: Upper bound on steps; the run stops with an error when reached.
         energy_alarm: Relative drift of the total energy at which the run stops as diverged
             (checked every 100 steps; 0 turns the check off) [-].
-        density: Reference density of the particles: "kernel" (eq 4) or
+        density: Reference density of the particles: "kernel" (eq 4),
             "deformation_gradient" (max of eq 4 and rho0 / det F of the least-squares
-            deformation gradient; exact under uniaxial strain, docs/method.md).
+            deformation gradient; exact under uniaxial strain) or "affine_corrected" (eq 4
+            plus a correction from the same F: exact under every affine deformation, eq 4's
+            stiffness against non-affine motion kept; docs/method.md).
         viscosity_update: Where the viscosity acts, one of :data:`VISCOSITY_UPDATES`:
             "rates" (explicit forces, the step bounded by the viscous rate) or "kick" (a
             limited pair relaxation within each kick; needs scheme "kdk"; no viscous step

@@ -36,7 +36,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--cell-size", default=None, metavar="L",
                    help="override the resolution: cell size, e.g. '2 mm'")
     r.add_argument("--density", default=None, metavar="MODEL",
-                   help="override numerics.density: kernel or deformation_gradient")
+                   help="override numerics.density: kernel, deformation_gradient or "
+                        "affine_corrected")
     r.add_argument("--viscosity-update", default=None, metavar="WHERE",
                    help="override numerics.viscosity_update: rates or kick")
     r.add_argument("--steps", type=int, default=None, metavar="N",

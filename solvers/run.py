@@ -43,9 +43,13 @@ class Simulation:
         """The physics terms this scene evaluates, for the log and the summary."""
         mats = self.scene.materials
         eos = sorted({f"{mats[n].eos.value} EOS ({n})" for n in self.material_names})
-        density = ("kernel density eqs 1-5 (reference eq 4 + contact eq 5)"
-                   if self.model.density == "kernel" else
-                   "density max(eq 4, rho0/det F of the reference bonds) + contact eq 5")
+        density = {
+            "kernel": "kernel density eqs 1-5 (reference eq 4 + contact eq 5)",
+            "deformation_gradient":
+                "density max(eq 4, rho0/det F of the reference bonds) + contact eq 5",
+            "affine_corrected":
+                "density eq 4 corrected to rho0/det F under affine strain + contact eq 5",
+        }[self.model.density]
         terms = [density, "particle pressure forces dU0/dc", *eos]
         d = self.model.dissipation
         if d.linear > 0 or d.quadratic > 0:

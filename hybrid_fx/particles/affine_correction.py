@@ -1,0 +1,174 @@
+"""Eq 4 corrected to be exact under every affine deformation (``density = "affine_corrected"``).
+
+For a particle i with a usable stencil (:mod:`.deformation`: neighbours on all sides, all
+reference bonds in the pair list) and its least-squares deformation gradient F_i,
+
+    rho_ref,i = eq4_i(x) + w_i (max(rho0_i / det F_i, rho0_i) - eq4_i(F_i D)),
+
+where eq4_i(x) is the report's kernel density on the current bonds, eq4_i(F_i D) the same
+kernel read on the affinely deformed reference stencil (bond lengths |F_i D_ij|), and w_i the
+stretch fade of :mod:`.deformation`. Why each part:
+
+* Under an affine deformation the current bonds are F D, the two eq 4 terms cancel to
+  round-off and rho_ref = rho0 / det F exactly (uniaxial, uniform, shear) where eq 4 alone
+  reads rho0 (3 / (2 + lambda^2))^(3/2) under uniaxial strain and too much under shear.
+* Non-affine motion keeps eq 4's stiffness: the centre sublattice shifted against the corner
+  sublattice changes no F (sum_j D_ij = 0 inside), but it changes eq 4(x). The max form of
+  :mod:`.deformation` switched eq 4's bond terms off where rho_F won, and that shift became a
+  zero-energy mode (the uniaxial elastic wave ran 3.1% slow, docs/method.md).
+* ``max(rho_F, rho0)``: the particle terms carry compression only, as eq 4 does (tension is
+  the pyramids'), so an affine stretch gives rho0, not less.
+* No max between two densities, so nothing flips with round-off.
+
+Faces, edges, corners and inverted or broken stencils keep eq 4 alone.
+
+Gradient. With a_i = m_i P_i / rho_i^2 and K_i(F) = sum_j rho0_j W(|F D_ij| / r0_ij) / nhat_i
+(W(s) = s^-3 - 1 for s < 1 - REST_TOLERANCE, as eq 4), the correction's excess
+e_i = max(rho_F - rho0, 0) - K_i has dE/dF = -rho_F F^-T [rho_F > rho0] - dK/dF, so
+:func:`hybrid_fx.particles.deformation.bond_forces` applies it with
+G_i = a_i w_i (rho_F F^-T [rho_F > rho0] + dK_i/dF) A_i^-1 and q_i = a_i w_i e_i, on top of
+eq 4's own pair forces (which stay on: a_ref = a).
+
+All functions are local, compiled and never raise.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from hybrid_fx.particles.kernels import REST_TOLERANCE
+
+
+@numba.njit(cache=True, error_model="numpy")
+def affine_gradients(b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, active):
+    """F_i = B_i A_i^-1, F_i^-T and rho0 / det F_i of each particle whose correction counts.
+
+    Args:
+        b: (n, 3, 3) B_i = sum_j d_ij D_ij^T [cm2].
+        a_inv: (n, 3, 3) A_i^-1 [1/cm2].
+        usable: Particles whose stencil may be used (a rest property).
+        count: Reference bonds found in the pair list now.
+        nhat: Reference bonds expected.
+        w: Stretch weights prod_j phi(r_ij / r0_ij) [-].
+        rho0: Reference density [g/cm3].
+        f: Out, (n, 3, 3) F_i where active.
+        f_inv_t: Out, (n, 3, 3) F_i^-T where active.
+        rho_f: Out, rho0 / det F_i where active, else 0 [g/cm3].
+        active: Out, whether the correction counts: usable, every bond present, w > 0 and
+            det F > 0 (an inverted stencil keeps eq 4 alone).
+    """
+    for i in range(rho_f.shape[0]):
+        rho_f[i] = 0.0
+        active[i] = False
+        if not usable[i] or count[i] != nhat[i] or w[i] <= 0.0:
+            continue
+        for r in range(3):
+            for c in range(3):
+                f[i, r, c] = (b[i, r, 0] * a_inv[i, 0, c] + b[i, r, 1] * a_inv[i, 1, c]
+                              + b[i, r, 2] * a_inv[i, 2, c])
+        fi = f[i]
+        c00 = fi[1, 1] * fi[2, 2] - fi[1, 2] * fi[2, 1]
+        c01 = fi[1, 2] * fi[2, 0] - fi[1, 0] * fi[2, 2]
+        c02 = fi[1, 0] * fi[2, 1] - fi[1, 1] * fi[2, 0]
+        det = fi[0, 0] * c00 + fi[0, 1] * c01 + fi[0, 2] * c02
+        if det <= 0.0:
+            continue
+        active[i] = True
+        rho_f[i] = rho0[i] / det
+        f_inv_t[i, 0, 0] = c00 / det
+        f_inv_t[i, 0, 1] = c01 / det
+        f_inv_t[i, 0, 2] = c02 / det
+        f_inv_t[i, 1, 0] = (fi[0, 2] * fi[2, 1] - fi[0, 1] * fi[2, 2]) / det
+        f_inv_t[i, 1, 1] = (fi[0, 0] * fi[2, 2] - fi[0, 2] * fi[2, 0]) / det
+        f_inv_t[i, 1, 2] = (fi[0, 1] * fi[2, 0] - fi[0, 0] * fi[2, 1]) / det
+        f_inv_t[i, 2, 0] = (fi[0, 1] * fi[1, 2] - fi[0, 2] * fi[1, 1]) / det
+        f_inv_t[i, 2, 1] = (fi[0, 2] * fi[1, 0] - fi[0, 0] * fi[1, 2]) / det
+        f_inv_t[i, 2, 2] = (fi[0, 0] * fi[1, 1] - fi[0, 1] * fi[1, 0]) / det
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _affine_bond(f, i, d0, d1, d2, r0, scale, k, dk_df):
+    """Add bond D = (d0, d1, d2) of particle i read through F_i to K_i and dK_i/dF."""
+    e0 = f[i, 0, 0] * d0 + f[i, 0, 1] * d1 + f[i, 0, 2] * d2
+    e1 = f[i, 1, 0] * d0 + f[i, 1, 1] * d1 + f[i, 1, 2] * d2
+    e2 = f[i, 2, 0] * d0 + f[i, 2, 1] * d1 + f[i, 2, 2] * d2
+    length = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    if length >= r0 * (1.0 - REST_TOLERANCE) or length == 0.0:
+        return
+    q = r0 / length
+    k[i] += scale * (q * q * q - 1.0)
+    # dW/dF = W'(s) (F D) D^T / (|F D| r0), W'(s) = -3 s^-4 = -3 q^4.
+    c = -3.0 * scale * q * q * q * q / (length * r0)
+    dk_df[i, 0, 0] += c * e0 * d0
+    dk_df[i, 0, 1] += c * e0 * d1
+    dk_df[i, 0, 2] += c * e0 * d2
+    dk_df[i, 1, 0] += c * e1 * d0
+    dk_df[i, 1, 1] += c * e1 * d1
+    dk_df[i, 1, 2] += c * e1 * d2
+    dk_df[i, 2, 0] += c * e2 * d0
+    dk_df[i, 2, 1] += c * e2 * d1
+    dk_df[i, 2, 2] += c * e2 * d2
+
+
+@numba.njit(cache=True, error_model="numpy")
+def affine_kernel_sums(pi, pj, r0, x0, f, active, rho0, nhat, k, dk_df):
+    """K_i = eq4_i(F_i D) - rho0_i and dK_i/dF for every active particle; local.
+
+    Args:
+        pi, pj, r0: Pair list and reference rest distances (only r0 > 0 bonds count).
+        x0: Reference positions (n, 3) [cm].
+        f: (n, 3, 3) F_i (read where active).
+        active: Particles whose correction counts (:func:`affine_gradients`).
+        rho0: Reference density [g/cm3].
+        nhat: Reference bonds expected.
+        k: (n,) zeros in; K_i [g/cm3].
+        dk_df: (n, 3, 3) zeros in; dK_i/dF_i [g/cm3].
+    """
+    for p in range(pi.shape[0]):
+        if r0[p] <= 0.0:
+            continue
+        i, j = pi[p], pj[p]
+        d0 = x0[j, 0] - x0[i, 0]
+        d1 = x0[j, 1] - x0[i, 1]
+        d2 = x0[j, 2] - x0[i, 2]
+        # Bond i -> j is D for i and -D for j: |F D| and (F D) D^T are even in D.
+        if active[i]:
+            _affine_bond(f, i, d0, d1, d2, r0[p], rho0[j] / nhat[i], k, dk_df)
+        if active[j]:
+            _affine_bond(f, j, d0, d1, d2, r0[p], rho0[i] / nhat[j], k, dk_df)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, correction, dcorr):
+    """The correction w_i e_i and its factors for the bond forces; local.
+
+    Args:
+        active: Particles whose correction counts.
+        w: Stretch weights [-].
+        rho0: Reference density [g/cm3].
+        rho_f: rho0 / det F [g/cm3].
+        k: K_i = eq4_i(F_i D) - rho0_i [g/cm3].
+        f_inv_t: (n, 3, 3) F_i^-T.
+        dk_df: (n, 3, 3) dK_i/dF_i [g/cm3].
+        correction: Out, w_i e_i, e_i = max(rho_F - rho0, 0) - K_i (0 where not active)
+            [g/cm3]; a_i times it is the fade's factor q_i.
+        dcorr: Out, (n, 3, 3) -w_i de_i/dF = w_i (rho_F F^-T [rho_F > rho0] + dK_i/dF)
+            [g/cm3].
+    """
+    for i in range(correction.shape[0]):
+        correction[i] = 0.0
+        for r in range(3):
+            for c in range(3):
+                dcorr[i, r, c] = 0.0
+        if not active[i]:
+            continue
+        compressed = rho_f[i] > rho0[i]
+        e = (rho_f[i] - rho0[i] if compressed else 0.0) - k[i]
+        correction[i] = w[i] * e
+        for r in range(3):
+            for c in range(3):
+                g = dk_df[i, r, c]
+                if compressed:
+                    g += rho_f[i] * f_inv_t[i, r, c]
+                dcorr[i, r, c] = w[i] * g

@@ -1,0 +1,147 @@
+"""The reference densities that read a particle's stencil of reference bonds; local.
+
+Two forms share the stencil (A_i^-1 and the usable flags, found at rest) and the bond forces
+of :func:`hybrid_fx.particles.deformation.bond_forces`:
+
+* ``"deformation_gradient"``: max(eq 4, rho0 + w (rho0 / det F - rho0)), eq 4's own bond
+  terms off where the gradient wins (:mod:`.deformation`);
+* ``"affine_corrected"``: eq 4 plus a correction that makes it exact under every affine
+  deformation, eq 4's bond terms always on (:mod:`.affine_correction`).
+
+The model calls :meth:`StencilDensity.evaluate` once per evaluation on the owned and halo
+positions, then :meth:`StencilTerms.factors` once the pressures are known; what goes to the
+halo and the pair kernels is the same for both forms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from hybrid_fx.particles import affine_correction, deformation
+
+#: The density models that use a stencil.
+STENCIL_FORMS = ("deformation_gradient", "affine_corrected")
+
+
+@dataclass
+class StencilTerms:
+    """One evaluation's stencil density of the owned particles, and what its forces need.
+
+    Attributes:
+        rho_ref: Reference density (eq 4 with the stencil term) [g/cm3].
+        active: Where the stencil term counts (it then carries force through the bonds).
+        a_inv: (n, 3, 3) A_i^-1 [1/cm2].
+        replaces_eq4: True for the max form, whose active particles drop eq 4's bond terms.
+        weight: (n,) q_i / a_i [g/cm3], the factor of the fade's bond term.
+        gradient: (n, 3, 3) G_i / a_i before A^-1, i.e. -d(rho_ref)/dF [g/cm3].
+    """
+
+    rho_ref: npt.NDArray[np.float64]
+    active: npt.NDArray[np.bool_]
+    a_inv: npt.NDArray[np.float64]
+    replaces_eq4: bool
+    weight: npt.NDArray[np.float64]
+    gradient: npt.NDArray[np.float64]
+
+    @property
+    def count(self) -> int:
+        """Owned particles whose stencil term counts."""
+        return int(np.count_nonzero(self.active))
+
+    def factors(self, a: npt.NDArray[np.float64]
+                ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64],
+                           npt.NDArray[np.float64]]:
+        """(a_ref, q, G (n, 9)) for the pair and bond kernels, given a_i = m P / rho^2."""
+        g = a[:, None, None] * np.matmul(self.gradient, self.a_inv)
+        a_ref = np.where(self.active, 0.0, a) if self.replaces_eq4 else a
+        return a_ref, a * self.weight, g.reshape(-1, 9)
+
+
+class StencilDensity:
+    """A_i^-1 and usable stencils at rest, and the stencil density of each evaluation.
+
+    Args:
+        form: One of :data:`STENCIL_FORMS`.
+        a_inv: (n, 3, 3) A_i^-1 of the owned particles [1/cm2].
+        usable: Which owned particles' stencils may be used.
+    """
+
+    def __init__(self, form: str, a_inv: npt.NDArray[np.float64],
+                 usable: npt.NDArray[np.bool_]):
+        if form not in STENCIL_FORMS:
+            raise ValueError(f"form must be one of {STENCIL_FORMS}, got {form!r}")
+        self.form = form
+        self.a_inv = a_inv
+        self.usable = usable
+
+    @classmethod
+    def at_rest(cls, form: str, pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
+                r0: npt.NDArray[np.float64], xl: npt.NDArray[np.float64], *, size_local: int,
+                nhat: npt.NDArray[np.float64]) -> StencilDensity:
+        """From the pair list at rest (every reference bond present) and local positions."""
+        a_sum = np.zeros((xl.shape[0], 3, 3))
+        count = np.zeros(xl.shape[0], dtype=np.int64)
+        deformation.bond_sums(pi, pj, r0, xl, xl, a_sum, count, np.ones(xl.shape[0]))
+        imbalance = deformation.stencil_imbalance(pi, pj, r0, xl)
+        n = size_local
+        a_inv, usable = deformation.stencil_inverse(a_sum[:n], count[:n], nhat, imbalance[:n])
+        return cls(form, a_inv, usable)
+
+    def evaluate(self, pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
+                 r0: npt.NDArray[np.float64], xl: npt.NDArray[np.float64],
+                 x0: npt.NDArray[np.float64], rho_kernel: npt.NDArray[np.float64], *,
+                 nhat: npt.NDArray[np.float64], rho0_local: npt.NDArray[np.float64]
+                 ) -> StencilTerms:
+        """The owned particles' stencil density at local positions ``xl``.
+
+        Args:
+            pi, pj, r0: The local pair list.
+            xl: Owned and halo positions [cm].
+            x0: Owned and halo reference positions [cm].
+            rho_kernel: The owned particles' eq 4 reference density [g/cm3].
+            nhat: Reference bonds expected per owned particle.
+            rho0_local: Reference density of the owned and halo particles [g/cm3].
+        """
+        n = rho_kernel.shape[0]
+        rho0 = np.ascontiguousarray(rho0_local[:n])
+        b = np.zeros((xl.shape[0], 3, 3))
+        count = np.zeros(xl.shape[0], dtype=np.int64)
+        w = np.ones(xl.shape[0])
+        deformation.bond_sums(pi, pj, r0, xl, x0, b, count, w)
+        rho_kernel = np.ascontiguousarray(rho_kernel)
+        f_inv_t = np.zeros((n, 3, 3))
+        if self.form == "deformation_gradient":
+            rho_eff, weighted, excess = np.zeros(n), np.zeros(n), np.zeros(n)
+            deformation.gradient_density(b[:n], self.a_inv, self.usable, count[:n], nhat,
+                                         w[:n], rho0, rho_kernel, rho_eff, weighted, excess,
+                                         f_inv_t)
+            active = rho_eff > 0.0
+            return StencilTerms(np.where(active, rho_eff, rho_kernel), active, self.a_inv,
+                                True, excess, weighted[:, None, None] * f_inv_t)
+        # Affine-corrected eq 4: only the owned particles' corrections are found here (the
+        # halo's F is not needed; their bond forces come through G on the halo).
+        nl = xl.shape[0]
+        f = np.zeros((nl, 3, 3))
+        rho_f, active_l = np.zeros(nl), np.zeros(nl, dtype=np.bool_)
+        usable_l = np.zeros(nl, dtype=np.bool_)
+        usable_l[:n] = self.usable
+        nhat_l = np.ones(nl)
+        nhat_l[:n] = nhat
+        a_inv_l = np.zeros((nl, 3, 3))
+        a_inv_l[:n] = self.a_inv
+        rho0_l = np.ascontiguousarray(rho0_local)
+        inv_t_l = np.zeros((nl, 3, 3))
+        affine_correction.affine_gradients(b, a_inv_l, usable_l, count, nhat_l, w, rho0_l, f,
+                                           inv_t_l, rho_f, active_l)
+        k, dk_df = np.zeros(nl), np.zeros((nl, 3, 3))
+        affine_correction.affine_kernel_sums(pi, pj, r0, x0, f, active_l, rho0_l, nhat_l, k,
+                                             dk_df)
+        correction, dcorr = np.zeros(n), np.zeros((n, 3, 3))
+        active = active_l[:n].copy()
+        affine_correction.affine_correction(active, w[:n], rho0, rho_f[:n], k[:n],
+                                            inv_t_l[:n], dk_df[:n], correction, dcorr)
+        return StencilTerms(rho_kernel + correction, active, self.a_inv, False, correction,
+                            dcorr)

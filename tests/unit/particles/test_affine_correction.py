@@ -1,0 +1,130 @@
+"""Eq 4 corrected to be exact under affine deformation, on hand-made BCC arrays (no mesh)."""
+
+import numpy as np
+import pytest
+
+from hybrid_fx.particles import deformation, kernels
+from hybrid_fx.particles.stencil_density import StencilDensity
+from tests.unit.particles.test_deformation import _pairs
+from tests.unit.particles.test_kernels import BETA, RHO0, bcc_block
+
+
+def stencil(b, form="affine_corrected"):
+    pairs, a_inv, usable = _pairs(b)
+    return pairs, StencilDensity(form, a_inv, usable)
+
+
+def density(b, x, pairs, sd):
+    """(terms, eq 4 density) at positions x."""
+    x = np.ascontiguousarray(x)
+    rho_k, contact = b["rho0"].copy(), np.zeros(len(x))
+    kernels.kernel_density(*pairs, x, b["rho0"], b["h"], b["nhat"], BETA, rho_k, contact)
+    return sd.evaluate(*pairs, x, b["x"], rho_k, nhat=b["nhat"], rho0_local=b["rho0"]), rho_k
+
+
+AFFINE = {
+    "uniaxial 0.9": np.diag([1.0, 1.0, 0.9]),
+    "uniaxial 0.5": np.diag([1.0, 1.0, 0.5]),
+    "uniform 0.8": 0.8 * np.eye(3),
+    "triaxial": np.diag([0.95, 0.85, 0.7]),
+    "simple shear": np.array([[1.0, 0.0, 0.25], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),
+    "rotated compression": (np.array([[np.cos(0.5), -np.sin(0.5), 0.0],
+                                      [np.sin(0.5), np.cos(0.5), 0.0], [0.0, 0.0, 1.0]])
+                            @ np.diag([0.9, 1.0, 0.75])),
+    "uniaxial stretch 1.08": np.diag([1.0, 1.0, 1.08]),
+}
+
+
+@pytest.mark.parametrize("name", list(AFFINE))
+def test_the_density_is_rho0_over_det_f_under_every_affine_deformation(name):
+    # Given any affine map F (compression, shear, rotation), Then every particle with a usable
+    # stencil reads max(rho0 / det F, rho0) to round-off, where eq 4 alone reads otherwise.
+    f = AFFINE[name]
+    b = bcc_block(3)
+    pairs, sd = stencil(b)
+    terms, rho_k = density(b, b["x"] @ f.T, pairs, sd)
+    use = sd.usable
+    assert use.any() and np.array_equal(terms.active, use)
+    exact = RHO0 * max(1.0 / np.linalg.det(f), 1.0)
+    np.testing.assert_allclose(terms.rho_ref[use], exact, rtol=1e-12)
+    if name not in ("uniaxial stretch 1.08", "uniform 0.8"):  # (eq 4 is exact for those)
+        assert np.abs(rho_k[use] / exact - 1).max() > 1e-3  # eq 4's error, corrected
+    # Faces, edges and corners keep eq 4 alone.
+    np.testing.assert_array_equal(terms.rho_ref[~use], rho_k[~use])
+
+
+def test_a_sublattice_shift_keeps_the_stiffness_of_eq_4():
+    # Given a block under uniaxial compression, When the centre sublattice is shifted against
+    # the corners (a non-affine mode that changes no interior F), Then the affine-corrected
+    # density changes exactly as eq 4 does (stiff), where the max form does not change at all
+    # (its zero-energy mode).
+    b = bcc_block(3)
+    x = b["x"] * np.array([1.0, 1.0, 0.8])
+    shifted = x.copy()
+    shifted[b["kind"] == 1] += np.array([0.0, 0.0, 0.004])
+    pairs, sd = stencil(b)
+    (t0, k0), (t1, k1) = density(b, x, pairs, sd), density(b, shifted, pairs, sd)
+    use = sd.usable
+    change = t1.rho_ref - t0.rho_ref
+    np.testing.assert_allclose(change[use], (k1 - k0)[use], rtol=1e-9, atol=1e-12)
+    # a 0.004 cm shift of 0.1 cm cells raises every interior density by 9.2e-4 rho0
+    assert np.all(change[use] > 5e-4 * RHO0)
+    _, sd_max = stencil(b, "deformation_gradient")
+    m0, m1 = density(b, x, pairs, sd_max)[0], density(b, shifted, pairs, sd_max)[0]
+    np.testing.assert_allclose(m1.rho_ref[m0.active], m0.rho_ref[m0.active], rtol=1e-12)
+
+
+def _energy_and_forces(b, x, coef, pairs, sd):
+    """U = sum_i c_i rho_ref,i and -dU/dx from the pair and bond kernels."""
+    n = len(x)
+    x = np.ascontiguousarray(x)
+    terms, _ = density(b, x, pairs, sd)
+    a_ref, q, g = terms.factors(coef)
+    force = np.zeros((n, 3))
+    deformation.bond_forces(*pairs, x, b["x"], np.ascontiguousarray(g), q, force)
+    zeros = [np.zeros(n) for _ in range(4)]
+    kernels.pair_forces(*pairs, x, np.zeros((n, 3)), b["rho0"], b["h"], b["nhat"], 0.0, coef,
+                        a_ref, np.ones(n), np.ones(n), np.ones(n), np.ones(n), 0.0, 0.0, 0.0,
+                        1.0, force, *zeros, np.zeros(len(pairs[0])), np.zeros(n))
+    return float(coef @ terms.rho_ref), force, terms
+
+
+def test_forces_are_the_gradient_of_the_corrected_density_with_stretched_bonds():
+    # Given a block compressed 30% along z and jittered, one corner pulled so that its bonds
+    # are in the fade range, When U = sum c_i rho_i is differenced, Then the forces match to
+    # 1e-6 (eq 4's bonds, the correction's F terms and the fade's bond terms together).
+    rng = np.random.default_rng(5)
+    b = bcc_block(2)
+    pairs, sd = stencil(b)
+    x = b["x"] * np.array([1.0, 1.0, 0.7]) + rng.normal(0, 2e-3, b["x"].shape)
+    corner = 13
+    x[corner] += np.array([0.0, 0.0, 0.03])
+    coef = rng.uniform(0.5, 1.5, len(x))
+    _, force, terms = _energy_and_forces(b, x, coef, pairs, sd)
+    w = np.ones(len(x))
+    deformation.bond_sums(*pairs, np.ascontiguousarray(x), b["x"], np.zeros((len(x), 3, 3)),
+                          np.zeros(len(x), np.int64), w)
+    faded = (w > 0) & (w < 1) & terms.active
+    assert faded.any(), "no particle in the fade range"
+    for k in [corner, *np.flatnonzero(faded)[:3], *np.flatnonzero(b["kind"] == 1)[:3]]:
+        for d in range(3):
+            e = 1e-7
+            xp, xm = x.copy(), x.copy()
+            xp[k, d] += e
+            xm[k, d] -= e
+            g = (_energy_and_forces(b, xp, coef, pairs, sd)[0]
+                 - _energy_and_forces(b, xm, coef, pairs, sd)[0]) / (2 * e)
+            assert force[k, d] == pytest.approx(-g, rel=1e-6, abs=1e-6 * np.abs(force).max())
+
+
+def test_the_forces_are_equal_and_opposite_and_torque_free():
+    rng = np.random.default_rng(3)
+    b = bcc_block(2)
+    pairs, sd = stencil(b)
+    x = b["x"] @ np.diag([0.9, 0.95, 0.7]) + rng.normal(0, 1e-3, b["x"].shape)
+    x[13] += np.array([0.0, 0.0, 0.03])
+    _, force, terms = _energy_and_forces(b, x, rng.uniform(1e-5, 1e-4, len(x)), pairs, sd)
+    assert terms.count > 0
+    scale = np.abs(force).sum()
+    np.testing.assert_allclose(force.sum(axis=0), 0.0, atol=1e-14 * scale)
+    np.testing.assert_allclose(np.cross(x, force).sum(axis=0), 0.0, atol=1e-13 * scale)
