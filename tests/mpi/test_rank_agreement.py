@@ -32,8 +32,9 @@ def last_frame(folder):
 
 
 @pytest.fixture(scope="module", params=[("kernel", "rates"), ("deformation_gradient", "rates"),
-                                        ("kernel", "kick")],
-                ids=["kernel", "deformation_gradient", "viscosity_in_kicks"])
+                                        ("affine_corrected", "rates"), ("kernel", "kick")],
+                ids=["kernel", "deformation_gradient", "affine_corrected",
+                     "viscosity_in_kicks"])
 def hundred_steps(request, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("agree")
     out = {}

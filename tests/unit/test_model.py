@@ -10,7 +10,8 @@ from tests.conftest import plate_scene
 
 
 @pytest.mark.parametrize("density, scale", [("kernel", (0.84, 0.84, 0.84)),
-                                            ("deformation_gradient", (0.97, 0.95, 0.84))])
+                                            ("deformation_gradient", (0.97, 0.95, 0.84)),
+                                            ("affine_corrected", (0.97, 0.95, 0.84))])
 def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale):
     # Given compressed, jittered blocks in contact (eq 4 and eq 5 terms both active; with the
     # deformation-gradient density, a nearly uniaxial compression where rho0 / det F beats
@@ -35,8 +36,9 @@ def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale):
 
     force = model.rates(0.0, y)[:, 3:6]
     assert comm.allreduce(int(np.count_nonzero(model.r0 == 0))) > 0  # eq 5 pairs exist
-    if density == "deformation_gradient":
-        # Both reference densities are in play: rho_F for most particles, eq 4 for the rest.
+    if density != "kernel":
+        # Both reference densities are in play: the stencil's for most particles, eq 4 for
+        # the rest.
         n_f = comm.allreduce(model.gradient_density_count)
         assert 0.5 * comm.allreduce(ps.size_local) < n_f < comm.allreduce(ps.size_local)
     all_keys = np.sort(np.concatenate(comm.allgather(ps.key)))

@@ -3,15 +3,17 @@
 import numpy as np
 import pytest
 
-from hybrid_fx.particles import deformation, kernels
+from hybrid_fx.particles import affine_correction, deformation, kernels
 from hybrid_fx.particles.stencil_density import StencilDensity
 from tests.unit.particles.test_deformation import _pairs
 from tests.unit.particles.test_kernels import BETA, RHO0, bcc_block
 
 
-def stencil(b, form="affine_corrected"):
-    pairs, a_inv, usable = _pairs(b)
-    return pairs, StencilDensity(form, a_inv, usable)
+def stencil(b, form="affine_corrected", **options):
+    pairs = _pairs(b)[0]
+    x = np.ascontiguousarray(b["x"])
+    return pairs, StencilDensity.at_rest(form, *pairs, x, size_local=len(x), nhat=b["nhat"],
+                                         **options)
 
 
 def density(b, x, pairs, sd):
@@ -79,9 +81,10 @@ def _energy_and_forces(b, x, coef, pairs, sd):
     n = len(x)
     x = np.ascontiguousarray(x)
     terms, _ = density(b, x, pairs, sd)
-    a_ref, q, g = terms.factors(coef)
+    a_ref, q, g, spring = terms.factors(coef)
     force = np.zeros((n, 3))
     deformation.bond_forces(*pairs, x, b["x"], np.ascontiguousarray(g), q, force)
+    affine_correction.misfit_forces(*pairs, x, spring, force)
     zeros = [np.zeros(n) for _ in range(4)]
     kernels.pair_forces(*pairs, x, np.zeros((n, 3)), b["rho0"], b["h"], b["nhat"], 0.0, coef,
                         a_ref, np.ones(n), np.ones(n), np.ones(n), np.ones(n), 0.0, 0.0, 0.0,
@@ -128,3 +131,32 @@ def test_the_forces_are_equal_and_opposite_and_torque_free():
     scale = np.abs(force).sum()
     np.testing.assert_allclose(force.sum(axis=0), 0.0, atol=1e-14 * scale)
     np.testing.assert_allclose(np.cross(x, force).sum(axis=0), 0.0, atol=1e-13 * scale)
+
+
+def test_a_stencil_whose_f_reads_more_than_its_bonds_reads_rho0_and_forces_stay_exact():
+    # Given a block at rest jittered by 5% of a cell (non-affine noise: for some particles
+    # the least-squares F reads a shear whose eq 4 excess K(F) exceeds what eq 4 reads on the
+    # actual bonds, as in flowing debris), Then those particles read rho0 exactly (the
+    # particle terms carry no tension), none reads below rho0, and the forces are still the
+    # gradient of U = sum c_i rho_i.
+    rng = np.random.default_rng(1)
+    b = bcc_block(3)
+    pairs, sd = stencil(b)
+    x = b["x"] + rng.normal(0, 0.005, b["x"].shape)
+    terms, rho_k = density(b, x, pairs, sd)
+    floored = terms.eq4_off
+    assert floored.any() and (terms.active & ~floored).any()
+    np.testing.assert_allclose(terms.rho_ref[floored], RHO0, rtol=1e-14)
+    assert np.all(terms.rho_ref >= RHO0 * (1 - 1e-14))
+    assert np.all(rho_k[floored] > RHO0)  # eq 4 alone reads these compressed
+    coef = rng.uniform(0.5, 1.5, len(x))
+    _, force, _ = _energy_and_forces(b, x, coef, pairs, sd)
+    for k in [*np.flatnonzero(floored)[:3], *np.flatnonzero(terms.active & ~floored)[:3]]:
+        for d in range(3):
+            e = 1e-7
+            xp, xm = x.copy(), x.copy()
+            xp[k, d] += e
+            xm[k, d] -= e
+            g = (_energy_and_forces(b, xp, coef, pairs, sd)[0]
+                 - _energy_and_forces(b, xm, coef, pairs, sd)[0]) / (2 * e)
+            assert force[k, d] == pytest.approx(-g, rel=1e-6, abs=1e-6 * np.abs(force).max())
