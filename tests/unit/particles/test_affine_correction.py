@@ -3,17 +3,16 @@
 import numpy as np
 import pytest
 
-from hybrid_fx.particles import affine_correction, deformation, kernels
+from hybrid_fx.particles import deformation, kernels
 from hybrid_fx.particles.stencil_density import StencilDensity
 from tests.unit.particles.test_deformation import _pairs
 from tests.unit.particles.test_kernels import BETA, RHO0, bcc_block
 
 
-def stencil(b, form="affine_corrected", **options):
+def stencil(b, form="affine_corrected"):
     pairs = _pairs(b)[0]
     x = np.ascontiguousarray(b["x"])
-    return pairs, StencilDensity.at_rest(form, *pairs, x, size_local=len(x), nhat=b["nhat"],
-                                         **options)
+    return pairs, StencilDensity.at_rest(form, *pairs, x, size_local=len(x), nhat=b["nhat"])
 
 
 def density(b, x, pairs, sd):
@@ -81,10 +80,9 @@ def _energy_and_forces(b, x, coef, pairs, sd):
     n = len(x)
     x = np.ascontiguousarray(x)
     terms, _ = density(b, x, pairs, sd)
-    a_ref, q, g, spring = terms.factors(coef)
+    a_ref, q, g = terms.factors(coef)
     force = np.zeros((n, 3))
     deformation.bond_forces(*pairs, x, b["x"], np.ascontiguousarray(g), q, force)
-    affine_correction.misfit_forces(*pairs, x, spring, force)
     zeros = [np.zeros(n) for _ in range(4)]
     kernels.pair_forces(*pairs, x, np.zeros((n, 3)), b["rho0"], b["h"], b["nhat"], 0.0, coef,
                         a_ref, np.ones(n), np.ones(n), np.ones(n), np.ones(n), 0.0, 0.0, 0.0,
