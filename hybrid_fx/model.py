@@ -87,7 +87,7 @@ class ParticleModel:
     """
 
     def __init__(self, comm: MPI.Comm, particles: ParticleSet, materials: list[Material], *,
-                 dissipation: Dissipation, strength: bool = True, density: str = "kernel",
+                 dissipation: Dissipation, strength: bool = True, density: str = "affine_corrected",
                  viscosity_update: str = "rates"):
         if density not in DENSITY_MODELS:
             raise ValueError(f"density must be one of {DENSITY_MODELS}, got {density!r}")

@@ -90,11 +90,11 @@ class Numerics:
         max_steps: Upper bound on steps; the run stops with an error when reached.
         energy_alarm: Relative drift of the total energy at which the run stops as diverged
             (checked every 100 steps; 0 turns the check off) [-].
-        density: Reference density of the particles: "kernel" (eq 4),
+        density: Reference density of the particles: "kernel" (the report's eq 4),
             "deformation_gradient" (max of eq 4 and rho0 / det F of the least-squares
             deformation gradient; exact under uniaxial strain) or "affine_corrected" (eq 4
             plus a correction from the same F: exact under every affine deformation, eq 4's
-            stiffness against non-affine motion kept; docs/method.md).
+            stiffness against non-affine motion kept; the default, docs/method.md).
         viscosity_update: Where the viscosity acts, one of :data:`VISCOSITY_UPDATES`:
             "rates" (explicit forces, the step bounded by the viscous rate) or "kick" (a
             limited pair relaxation within each kick; needs scheme "kdk"; no viscous step
@@ -109,7 +109,7 @@ class Numerics:
     conduction: float = 0.1
     max_steps: int = 1_000_000
     energy_alarm: float = 0.25
-    density: str = "kernel"
+    density: str = "affine_corrected"
     viscosity_update: str = "rates"
 
 

@@ -101,7 +101,7 @@ def worker(*, particles: int, steps: int, strength: bool = True) -> int:
     ps = build_particles(comm, mesh, np.zeros(nc, np.int32),
                          body_material=np.zeros(1, np.int32), material_density=np.array([2.7]))
     num = Numerics()
-    model = ParticleModel(comm, ps, [ALUMINIUM], strength=strength,
+    model = ParticleModel(comm, ps, [ALUMINIUM], strength=strength, density=num.density,
                           dissipation=Dissipation(num.viscosity_linear, num.viscosity_quadratic,
                                                   num.conduction),
                           viscosity_update=num.viscosity_update)

@@ -2,7 +2,7 @@
 
 Every problem is collective on ``comm`` and returns, on every rank, a dict with
 ``cell_size`` [cm], ``particles``, ``wall_s`` [s] and ``errors`` (relative, signed). Each
-takes ``density`` ("kernel" or "deformation_gradient"; None: the scene default). The
+takes ``density`` (one of ``hybrid_fx.scene.DENSITY_MODELS``; None: the scene default). The
 geometry makes the 1-D answer valid without symmetry conditions: plates many cells wide, and
 measurements in a central column before the lateral release reaches it (said per problem).
 

@@ -25,9 +25,12 @@ TARGETS = (0.05, 0.01)
 
 Variant = tuple[str, dict[str, Any]]
 DEFAULT: tuple[Variant, ...] = (("default", {}),)
-#: The two reference-density models (numerics.density) as variants.
+#: The report's eq 4 kernel and the default affine-corrected density (numerics.density) as
+#: variants; with the max form of the deformation-gradient density for the full report.
 DENSITIES: tuple[Variant, ...] = (("kernel", {"density": "kernel"}),
-                                  ("deformation_gradient", {"density": "deformation_gradient"}))
+                                  ("affine_corrected", {"density": "affine_corrected"}))
+ALL_DENSITIES: tuple[Variant, ...] = (*DENSITIES, ("deformation_gradient",
+                                                   {"density": "deformation_gradient"}))
 
 
 #: The step control the RK schemes ran with before kick-drift-kick became the default: CFL
@@ -36,14 +39,14 @@ DENSITIES: tuple[Variant, ...] = (("kernel", {"density": "kernel"}),
 RK_STEPS = {"cfl": 0.2, "viscous_safety": 0.3}
 
 
-def schemes(*names: str, density: str = "kernel") -> tuple[Variant, ...]:
-    """Time schemes as variants, labelled by name.
+def schemes(*names: str) -> tuple[Variant, ...]:
+    """Time schemes as variants at the default density, labelled by name.
 
     "kdk" runs with the default step control, RK types (``-ts_rk_type``) with the one they
     ran with before (:data:`RK_STEPS`).
     """
-    return tuple((name, {"scheme": name, "density": density,
-                         **({} if name == "kdk" else RK_STEPS)}) for name in names)
+    return tuple((name, {"scheme": name, **({} if name == "kdk" else RK_STEPS)})
+                 for name in names)
 
 
 @dataclass(frozen=True)
@@ -84,18 +87,17 @@ def full_set() -> list[Study]:
     bar = (0.07, 0.05, 0.04, 0.2 / 6)
     return [
         *(Study(f"planar_{v:g}kms", f"Planar impact, {v:g} km/s", problems.planar_impact,
-                planar, {"speed_km_s": v}, DENSITIES) for v in (2.0, 5.0, 10.0)),
+                planar, {"speed_km_s": v}, ALL_DENSITIES) for v in (2.0, 5.0, 10.0)),
         Study("elastic_uniaxial", "Elastic wave, uniaxial strain", problems.elastic_wave,
-              elastic, {"geometry": "uniaxial"}, DENSITIES),
+              elastic, {"geometry": "uniaxial"}, ALL_DENSITIES),
         Study("elastic_bar", "Elastic wave, slender bar", problems.elastic_wave,
-              bar, {"geometry": "bar"}, DENSITIES),
+              bar, {"geometry": "bar"}, ALL_DENSITIES),
         Study("compression", "Uniform compression and release", problems.uniform_compression,
-              (0.1, 0.07, 0.05, 0.035), variants=DENSITIES),
+              (0.1, 0.07, 0.05, 0.035), variants=ALL_DENSITIES),
         Study("closed_system", "Closed system, 2 km/s collision, 1 us", problems.closed_system,
               (0.1, 0.08, 0.07, 0.06),
               variants=(*schemes("kdk", "2a", "3bs", "4"),
-                        ("kdk, deformation_gradient",
-                         {"scheme": "kdk", "density": "deformation_gradient"}))),
+                        ("kdk, kernel", {"scheme": "kdk", "density": "kernel"}))),
     ]
 
 

@@ -38,14 +38,14 @@ def test_report_files_are_written(report):
     assert set(saved["results"]) == set(results)
 
 
-def test_deformation_gradient_density_removes_the_kernels_uniaxial_error(report):
+def test_the_affine_corrected_density_removes_the_kernels_uniaxial_error(report):
     # Planar Al-Al impact at 5 km/s, 0.5 mm cells. The eq 4 kernel reads low under uniaxial
-    # strain (DESIGN.md section 5), so the shocked pressure is low; rho0 / det F is exact
-    # there. Measured (1 rank): kernel P -13.6%, particle density -4.0%, Us +21%;
-    # deformation gradient P -3.0%, density -1.7%, lattice density -1.4%, Us +4.8%.
+    # strain (DESIGN.md section 5), so the shocked pressure is low; the default density is
+    # exact there. Measured (1 rank, 2026-12-17): kernel P -14.4%, particle density -4.0%,
+    # Us +20.8%; affine-corrected P -3.8%, density -1.8%, lattice density -1.5%, Us +4.8%.
     _, results = report
     (kernel,) = _samples(results, "planar_5kms", "kernel")
-    (grad,) = _samples(results, "planar_5kms", "deformation_gradient")
+    (grad,) = _samples(results, "planar_5kms", "affine_corrected")
     assert abs(grad["errors"]["pressure"]) < 0.05
     assert abs(grad["errors"]["density"]) < 0.03
     assert abs(grad["errors"]["lattice_density"]) < 0.03
@@ -72,7 +72,7 @@ def test_elastic_wave_speed_and_stress_jump_converge(report):
 def test_uniform_compression_reads_the_eos_exactly(report):
     _, results = report
     assert {s["variant"] for s in _samples(results, "compression")} == {
-        "kernel", "deformation_gradient"}
+        "kernel", "affine_corrected"}
     for s in _samples(results, "compression"):
         # measured 2e-15 (density), 9e-14 (pressure), 3e-15 (temperature), both densities
         assert max(abs(v) for v in s["errors"].values()) < 1e-11
