@@ -30,9 +30,9 @@ from hybrid_fx.eos import eos_arrays, stack_tables
 from hybrid_fx.kick_viscosity import ViscousRecord
 from hybrid_fx.materials import Material
 from hybrid_fx.neighbourhood import Neighbourhood
-from hybrid_fx.particles import deformation, kernels, state
-from hybrid_fx.particles.lattice import ParticleSet
+from hybrid_fx.particles import affine_correction, deformation, kernels, state
 from hybrid_fx.particles.stencil_density import STENCIL_FORMS, StencilDensity
+from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.scene import DENSITY_MODELS, VISCOSITY_UPDATES
 from hybrid_fx.step_bounds import StepBounds
 
@@ -277,8 +277,8 @@ class ParticleModel:
         a = m * p / rho_o**2
         if self.stencil is not None:
             # The bond terms' factors G_i and q_i (0 where the stencil term does not count).
-            a_ref, q, g = terms.factors(a)
-            act = nb.local(np.column_stack([a, c, theta, a_ref, q, g]))
+            a_ref, q, g, spring = terms.factors(a)
+            act = nb.local(np.column_stack([a, c, theta, a_ref, q, spring, g]))
         elif self.comm.size > 1:
             act = nb.local(np.column_stack([a, c, theta]))
         if self.density == "kernel" and self.comm.size == 1:
@@ -288,7 +288,8 @@ class ParticleModel:
         if self.stencil is not None:
             a_ref_l = np.ascontiguousarray(act[:, 3])
             q_l = np.ascontiguousarray(act[:, 4])
-            g_l = np.ascontiguousarray(act[:, 5:14])
+            spring_l = np.ascontiguousarray(act[:, 5])
+            g_l = np.ascontiguousarray(act[:, 6:15])
         else:
             a_ref_l = a_l
         nl = xl.shape[0]
@@ -303,6 +304,8 @@ class ParticleModel:
                             viscous_force=self.viscosity_update == "rates")
         if self.stencil is not None:
             deformation.bond_forces(nb.pi, nb.pj, nb.r0, xl, nb.x0, g_l, q_l, force)
+            if self.density == "affine_corrected":
+                affine_correction.misfit_forces(nb.pi, nb.pj, nb.r0, xl, spring_l, force)
         if self.elements is not None:
             self.element_force = self.elements.forces(x)
             force[:n] += self.element_force

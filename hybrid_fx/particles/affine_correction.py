@@ -39,6 +39,11 @@ import numpy as np
 
 from hybrid_fx.particles.kernels import REST_TOLERANCE
 
+#: Non-affinity eta_i = sum_j |d_ij - F_i D_ij|^2 / sum_j |D_ij|^2 where the correction starts
+#: to fade, and where it is gone: a stencil that F no longer describes (crushed, torn debris)
+#: keeps eq 4 alone, whose reading of its bonds is then the better one.
+NONAFFINE_FADE = (0.005, 0.02)
+
 
 @numba.njit(cache=True, error_model="numpy")
 def affine_gradients(b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, active):
@@ -111,14 +116,34 @@ def _affine_bond(f, i, d0, d1, d2, r0, scale, k, dk_df):
     dk_df[i, 2, 2] += c * e2 * d2
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _misfit(f, i, c0, c1, c2, d0, d1, d2):
+    """|d - F_i D|^2 of one bond (even in the bond's direction)."""
+    r0 = c0 - (f[i, 0, 0] * d0 + f[i, 0, 1] * d1 + f[i, 0, 2] * d2)
+    r1 = c1 - (f[i, 1, 0] * d0 + f[i, 1, 1] * d1 + f[i, 1, 2] * d2)
+    r2 = c2 - (f[i, 2, 0] * d0 + f[i, 2, 1] * d1 + f[i, 2, 2] * d2)
+    return r0 * r0 + r1 * r1 + r2 * r2
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _nonaffine_fade(eta, start, end):
+    """(psi, dpsi/deta): 1 up to start, a C1 smoothstep to 0 at end."""
+    if eta <= start:
+        return 1.0, 0.0
+    if eta >= end:
+        return 0.0, 0.0
+    width = end - start
+    t = (eta - start) / width
+    return 1.0 - t * t * (3.0 - 2.0 * t), -6.0 * t * (1.0 - t) / width
+
+
 @numba.njit(cache=True, error_model="numpy")
-def affine_kernel_sums(pi, pj, r0, x0, f, active, rho0, nhat, k, dk_df):
-    """K_i = eq4_i(F_i D) - rho0_i and dK_i/dF for every active particle; local.
+def affine_kernel_sums(pi, pj, r0, x, x0, f, active, rho0, nhat, k, dk_df, resid):
+    """K_i = eq4_i(F_i D) - rho0_i, dK_i/dF and the fit's residual of every active particle.
 
     Args:
-        pi: First particle of each pair.
-        pj: Second particle of each pair.
-        r0: Reference rest distance of each pair [cm]; only reference pairs (r0 > 0) count.
+        pi, pj, r0: Pair list and reference rest distances (only r0 > 0 bonds count).
+        x: Current positions (n, 3) [cm].
         x0: Reference positions (n, 3) [cm].
         f: (n, 3, 3) F_i (read where active).
         active: Particles whose correction counts (:func:`affine_gradients`).
@@ -126,6 +151,7 @@ def affine_kernel_sums(pi, pj, r0, x0, f, active, rho0, nhat, k, dk_df):
         nhat: Reference bonds expected.
         k: (n,) zeros in; K_i [g/cm3].
         dk_df: (n, 3, 3) zeros in; dK_i/dF_i [g/cm3].
+        resid: (n,) zeros in; sum_j |d_ij - F_i D_ij|^2, the least-squares residual [cm2].
     """
     for p in range(pi.shape[0]):
         if r0[p] <= 0.0:
@@ -135,15 +161,21 @@ def affine_kernel_sums(pi, pj, r0, x0, f, active, rho0, nhat, k, dk_df):
         d1 = x0[j, 1] - x0[i, 1]
         d2 = x0[j, 2] - x0[i, 2]
         # Bond i -> j is D for i and -D for j: |F D| and (F D) D^T are even in D.
+        c0 = x[j, 0] - x[i, 0]
+        c1 = x[j, 1] - x[i, 1]
+        c2 = x[j, 2] - x[i, 2]
         if active[i]:
             _affine_bond(f, i, d0, d1, d2, r0[p], rho0[j] / nhat[i], k, dk_df)
+            resid[i] += _misfit(f, i, c0, c1, c2, d0, d1, d2)
         if active[j]:
             _affine_bond(f, j, d0, d1, d2, r0[p], rho0[i] / nhat[j], k, dk_df)
+            resid[j] += _misfit(f, j, c0, c1, c2, d0, d1, d2)
 
 
 @numba.njit(cache=True, error_model="numpy")
-def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, correction, dcorr):
-    """The correction w_i e_i and its factors for the bond forces; local.
+def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, f,
+                      fade_start, fade_end, correction, dcorr, spring, eta):
+    """The correction w_i psi_i e_i and its factors for the bond forces; local.
 
     Args:
         active: Particles whose correction counts.
@@ -153,24 +185,65 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, correction, dco
         k: K_i = eq4_i(F_i D) - rho0_i [g/cm3].
         f_inv_t: (n, 3, 3) F_i^-T.
         dk_df: (n, 3, 3) dK_i/dF_i [g/cm3].
-        correction: Out, w_i e_i, e_i = max(rho_F - rho0, 0) - K_i (0 where not active)
-            [g/cm3]; a_i times it is the fade's factor q_i.
-        dcorr: Out, (n, 3, 3) -w_i de_i/dF = w_i (rho_F F^-T [rho_F > rho0] + dK_i/dF)
-            [g/cm3].
+        resid: The least-squares residual sum_j |d_ij - F_i D_ij|^2 [cm2].
+        trace_a: sum_j |D_ij|^2 = tr A_i [cm2].
+        f: (n, 3, 3) F_i.
+        fade_start, fade_end: The non-affinity eta where psi starts to fall from 1 and where
+            it reaches 0 [-] (:data:`NONAFFINE_FADE`).
+        correction: Out, w_i psi_i e_i, e_i = max(rho_F - rho0, 0) - K_i (0 where not
+            active) [g/cm3]; a_i times it is the stretch fade's factor q_i.
+        dcorr: Out, (n, 3, 3) -w_i psi_i de_i/dF
+            = w_i psi_i (rho_F F^-T [rho_F > rho0] + dK_i/dF) [g/cm3].
+        spring: Out, d(rho_ref)/d(eta) * 2 / tr A = 2 w_i e_i psi'_i / tr A_i [g/cm5]. With
+            d(eta_i)/d(d_ij) = 2 (d_ij - F_i D_ij) / tr A_i (the residual's gradient in F
+            vanishes: F is its minimiser), particle i's term pushes j by
+            -a_i spring_i d_ij (:func:`misfit_forces`) + a_i spring_i F_i D_ij (added to G_i
+            after A^-1).
+        eta: Out, the non-affinity resid / tr A [-].
     """
     for i in range(correction.shape[0]):
         correction[i] = 0.0
+        spring[i] = 0.0
+        eta[i] = 0.0
         for r in range(3):
             for c in range(3):
                 dcorr[i, r, c] = 0.0
         if not active[i]:
             continue
+        eta[i] = resid[i] / trace_a[i]
+        psi, dpsi = _nonaffine_fade(eta[i], fade_start, fade_end)
+        if psi == 0.0:
+            continue
         compressed = rho_f[i] > rho0[i]
         e = (rho_f[i] - rho0[i] if compressed else 0.0) - k[i]
-        correction[i] = w[i] * e
+        correction[i] = w[i] * psi * e
+        spring[i] = 2.0 * w[i] * e * dpsi / trace_a[i]
         for r in range(3):
             for c in range(3):
                 g = dk_df[i, r, c]
                 if compressed:
                     g += rho_f[i] * f_inv_t[i, r, c]
-                dcorr[i, r, c] = w[i] * g
+                dcorr[i, r, c] = w[i] * psi * g
+
+
+@numba.njit(cache=True, error_model="numpy")
+def misfit_forces(pi, pj, r0, x, spring, force):
+    """Add the non-affinity fade's central bond forces -(spring_i + spring_j) d_ij; local.
+
+    Args:
+        pi, pj, r0: Pair list and reference rest distances (only r0 > 0 bonds act).
+        x: Current positions (n, 3) [cm].
+        spring: a_i times :func:`affine_correction`'s ``spring`` [g/us^2].
+        force: (n, 3) accumulates the forces [g cm/us^2].
+    """
+    for p in range(pi.shape[0]):
+        if r0[p] <= 0.0:
+            continue
+        i, j = pi[p], pj[p]
+        s = spring[i] + spring[j]
+        if s == 0.0:
+            continue
+        for a in range(3):
+            fa = s * (x[j, a] - x[i, a])
+            force[j, a] -= fa
+            force[i, a] += fa

@@ -39,6 +39,10 @@ class StencilTerms:
             correction's density is held at rho0.
         weight: (n,) q_i / a_i [g/cm3], the factor of the fade's bond term.
         gradient: (n, 3, 3) G_i / a_i before A^-1, i.e. -d(rho_ref)/dF [g/cm3].
+        spring: (n,) the non-affinity fade's central bond factor per unit a [g/cm5]
+            (:func:`hybrid_fx.particles.affine_correction.misfit_forces`; 0 for the max form).
+        spring_f: (n, 3, 3) spring_i F_i, the same fade's part of G_i / a_i after A^-1.
+        nonaffinity: (n,) eta_i of the affine correction (0 for the max form) [-].
     """
 
     rho_ref: npt.NDArray[np.float64]
@@ -47,6 +51,9 @@ class StencilTerms:
     eq4_off: npt.NDArray[np.bool_]
     weight: npt.NDArray[np.float64]
     gradient: npt.NDArray[np.float64]
+    spring: npt.NDArray[np.float64]
+    spring_f: npt.NDArray[np.float64]
+    nonaffinity: npt.NDArray[np.float64]
 
     @property
     def count(self) -> int:
@@ -55,10 +62,10 @@ class StencilTerms:
 
     def factors(self, a: npt.NDArray[np.float64]
                 ) -> tuple[npt.NDArray[np.float64], ...]:
-        """(a_ref, q, G (n, 9)) for the pair and bond kernels, given a_i = m P / rho^2."""
-        g = a[:, None, None] * np.matmul(self.gradient, self.a_inv)
+        """(a_ref, q, G (n, 9), spring) for the pair and bond kernels, given a = m P / rho^2."""
+        g = a[:, None, None] * (np.matmul(self.gradient, self.a_inv) + self.spring_f)
         a_ref = np.where(self.eq4_off, 0.0, a)
-        return a_ref, a * self.weight, g.reshape(-1, 9)
+        return a_ref, a * self.weight, g.reshape(-1, 9), a * self.spring
 
 
 class StencilDensity:
@@ -68,28 +75,37 @@ class StencilDensity:
         form: One of :data:`STENCIL_FORMS`.
         a_inv: (n, 3, 3) A_i^-1 of the owned particles [1/cm2].
         usable: Which owned particles' stencils may be used.
+        trace_a: tr A_i = sum_j |D_ij|^2 of the owned particles [cm2].
+        nonaffine_fade: The non-affinity where the affine correction starts to fade and
+            where it is gone [-].
     """
 
     def __init__(self, form: str, a_inv: npt.NDArray[np.float64],
-                 usable: npt.NDArray[np.bool_]):
+                 usable: npt.NDArray[np.bool_], trace_a: npt.NDArray[np.float64], *,
+                 nonaffine_fade: tuple[float, float] = affine_correction.NONAFFINE_FADE):
         if form not in STENCIL_FORMS:
             raise ValueError(f"form must be one of {STENCIL_FORMS}, got {form!r}")
         self.form = form
         self.a_inv = a_inv
         self.usable = usable
+        self.trace_a = trace_a
+        self.nonaffine_fade = nonaffine_fade
 
     @classmethod
     def at_rest(cls, form: str, pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
                 r0: npt.NDArray[np.float64], xl: npt.NDArray[np.float64], *, size_local: int,
-                nhat: npt.NDArray[np.float64]) -> StencilDensity:
-        """From the pair list at rest (every reference bond present) and local positions."""
+                nhat: npt.NDArray[np.float64], **options) -> StencilDensity:
+        """From the pair list at rest (every reference bond present) and local positions.
+
+        ``options`` go to the constructor.
+        """
         a_sum = np.zeros((xl.shape[0], 3, 3))
         count = np.zeros(xl.shape[0], dtype=np.int64)
         deformation.bond_sums(pi, pj, r0, xl, xl, a_sum, count, np.ones(xl.shape[0]))
         imbalance = deformation.stencil_imbalance(pi, pj, r0, xl)
         n = size_local
         a_inv, usable = deformation.stencil_inverse(a_sum[:n], count[:n], nhat, imbalance[:n])
-        return cls(form, a_inv, usable)
+        return cls(form, a_inv, usable, np.trace(a_sum[:n], axis1=1, axis2=2).copy(), **options)
 
     def evaluate(self, pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
                  r0: npt.NDArray[np.float64], xl: npt.NDArray[np.float64],
@@ -99,9 +115,7 @@ class StencilDensity:
         """The owned particles' stencil density at local positions ``xl``.
 
         Args:
-            pi: First particle of each local pair.
-            pj: Second particle of each local pair.
-            r0: Reference rest distance of each pair [cm].
+            pi, pj, r0: The local pair list.
             xl: Owned and halo positions [cm].
             x0: Owned and halo reference positions [cm].
             rho_kernel: The owned particles' eq 4 reference density [g/cm3].
@@ -123,7 +137,8 @@ class StencilDensity:
                                          f_inv_t)
             active = rho_eff > 0.0
             return StencilTerms(np.where(active, rho_eff, rho_kernel), active, self.a_inv,
-                                active, excess, weighted[:, None, None] * f_inv_t)
+                                active, excess, weighted[:, None, None] * f_inv_t, np.zeros(n),
+                                np.zeros((n, 3, 3)), np.zeros(n))
         # Affine-corrected eq 4: only the owned particles' corrections are found here (the
         # halo's F is not needed; their bond forces come through G on the halo).
         nl = xl.shape[0]
@@ -139,18 +154,23 @@ class StencilDensity:
         inv_t_l = np.zeros((nl, 3, 3))
         affine_correction.affine_gradients(b, a_inv_l, usable_l, count, nhat_l, w, rho0_l, f,
                                            inv_t_l, rho_f, active_l)
-        k, dk_df = np.zeros(nl), np.zeros((nl, 3, 3))
-        affine_correction.affine_kernel_sums(pi, pj, r0, x0, f, active_l, rho0_l, nhat_l, k,
-                                             dk_df)
+        k, dk_df, resid = np.zeros(nl), np.zeros((nl, 3, 3)), np.zeros(nl)
+        affine_correction.affine_kernel_sums(pi, pj, r0, xl, x0, f, active_l, rho0_l, nhat_l,
+                                             k, dk_df, resid)
         correction, dcorr = np.zeros(n), np.zeros((n, 3, 3))
-        active = active_l[:n].copy()
-        affine_correction.affine_correction(active, w[:n], rho0, rho_f[:n], k[:n],
-                                            inv_t_l[:n], dk_df[:n], correction, dcorr)
+        spring, eta = np.zeros(n), np.zeros(n)
+        affine_correction.affine_correction(active_l[:n], w[:n], rho0, rho_f[:n], k[:n],
+                                            inv_t_l[:n], dk_df[:n], resid[:n], self.trace_a,
+                                            f[:n], *self.nonaffine_fade, correction, dcorr,
+                                            spring, eta)
+        active = active_l[:n] & (eta < self.nonaffine_fade[1])
         # The particle terms carry compression only: where the correction would take the
         # density below rho0 (a sheared, flowing stencil whose bonds have relaxed while F
         # still reads the shear) it is held at rho0, and depends on nothing.
         floor = active & (rho_kernel + correction < rho0)
         correction[floor] = rho0[floor] - rho_kernel[floor]
         dcorr[floor] = 0.0
+        spring[floor] = 0.0
         weight = np.where(floor, 0.0, correction)
-        return StencilTerms(rho_kernel + correction, active, self.a_inv, floor, weight, dcorr)
+        return StencilTerms(rho_kernel + correction, active, self.a_inv, floor, weight,
+                            dcorr, spring, spring[:, None, None] * f[:n], eta)

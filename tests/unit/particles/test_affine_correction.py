@@ -3,16 +3,17 @@
 import numpy as np
 import pytest
 
-from hybrid_fx.particles import deformation, kernels
+from hybrid_fx.particles import affine_correction, deformation, kernels
 from hybrid_fx.particles.stencil_density import StencilDensity
 from tests.unit.particles.test_deformation import _pairs
 from tests.unit.particles.test_kernels import BETA, RHO0, bcc_block
 
 
-def stencil(b, form="affine_corrected"):
+def stencil(b, form="affine_corrected", **options):
     pairs = _pairs(b)[0]
     x = np.ascontiguousarray(b["x"])
-    return pairs, StencilDensity.at_rest(form, *pairs, x, size_local=len(x), nhat=b["nhat"])
+    return pairs, StencilDensity.at_rest(form, *pairs, x, size_local=len(x), nhat=b["nhat"],
+                                         **options)
 
 
 def density(b, x, pairs, sd):
@@ -80,9 +81,10 @@ def _energy_and_forces(b, x, coef, pairs, sd):
     n = len(x)
     x = np.ascontiguousarray(x)
     terms, _ = density(b, x, pairs, sd)
-    a_ref, q, g = terms.factors(coef)
+    a_ref, q, g, spring = terms.factors(coef)
     force = np.zeros((n, 3))
     deformation.bond_forces(*pairs, x, b["x"], np.ascontiguousarray(g), q, force)
+    affine_correction.misfit_forces(*pairs, x, spring, force)
     zeros = [np.zeros(n) for _ in range(4)]
     kernels.pair_forces(*pairs, x, np.zeros((n, 3)), b["rho0"], b["h"], b["nhat"], 0.0, coef,
                         a_ref, np.ones(n), np.ones(n), np.ones(n), np.ones(n), 0.0, 0.0, 0.0,
@@ -150,6 +152,35 @@ def test_a_stencil_whose_f_reads_more_than_its_bonds_reads_rho0_and_forces_stay_
     coef = rng.uniform(0.5, 1.5, len(x))
     _, force, _ = _energy_and_forces(b, x, coef, pairs, sd)
     for k in [*np.flatnonzero(floored)[:3], *np.flatnonzero(terms.active & ~floored)[:3]]:
+        for d in range(3):
+            e = 1e-7
+            xp, xm = x.copy(), x.copy()
+            xp[k, d] += e
+            xm[k, d] -= e
+            g = (_energy_and_forces(b, xp, coef, pairs, sd)[0]
+                 - _energy_and_forces(b, xm, coef, pairs, sd)[0]) / (2 * e)
+            assert force[k, d] == pytest.approx(-g, rel=1e-6, abs=1e-6 * np.abs(force).max())
+
+
+def test_the_correction_fades_with_the_stencils_non_affinity_and_forces_stay_exact():
+    # Given a compressed block jittered by 8% of a cell, some stencils are in the
+    # non-affinity fade (a crushed bond out of line reads eta ~ 0.04; a sound shocked
+    # stencil ~ 0), Then a stencil past the fade reads eq 4 alone, one inside it reads between,
+    # and the forces are the gradient of U = sum c_i rho_i (the residual's terms included).
+    rng = np.random.default_rng(2)
+    b = bcc_block(3)
+    pairs, sd = stencil(b)
+    start, end = sd.nonaffine_fade
+    x = b["x"] * np.array([1.0, 1.0, 0.8]) + rng.normal(0, 0.008, b["x"].shape)
+    terms, rho_k = density(b, x, pairs, sd)
+    eta = terms.nonaffinity
+    fading = sd.usable & (eta > start) & (eta < end)
+    gone = sd.usable & (eta >= end)
+    assert fading.any() and gone.any()
+    np.testing.assert_array_equal(terms.rho_ref[gone], rho_k[gone])
+    coef = rng.uniform(0.5, 1.5, len(x))
+    _, force, _ = _energy_and_forces(b, x, coef, pairs, sd)
+    for k in [*np.flatnonzero(fading)[:4], *np.flatnonzero(gone)[:2]]:
         for d in range(3):
             e = 1e-7
             xp, xm = x.copy(), x.copy()
