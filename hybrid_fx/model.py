@@ -31,8 +31,8 @@ from hybrid_fx.kick_viscosity import ViscousRecord
 from hybrid_fx.materials import Material
 from hybrid_fx.neighbourhood import Neighbourhood
 from hybrid_fx.particles import affine_correction, deformation, kernels, state
-from hybrid_fx.particles.stencil_density import STENCIL_FORMS, StencilDensity
 from hybrid_fx.particles.lattice import ParticleSet
+from hybrid_fx.particles.stencil_density import STENCIL_FORMS, StencilDensity
 from hybrid_fx.scene import DENSITY_MODELS, VISCOSITY_UPDATES
 from hybrid_fx.step_bounds import StepBounds
 

@@ -42,6 +42,8 @@ from hybrid_fx.particles.kernels import REST_TOLERANCE
 #: Non-affinity eta_i = sum_j |d_ij - F_i D_ij|^2 / sum_j |D_ij|^2 where the correction starts
 #: to fade, and where it is gone: a stencil that F no longer describes (crushed, torn debris)
 #: keeps eq 4 alone, whose reading of its bonds is then the better one.
+#: (One bond of a BCC stencil crushed to 0.42 r0 reads 0.026, one at 0.8 r0 0.003; an
+#: affine map reads 0 to round-off. docs/method.md has the shot that set these.)
 NONAFFINE_FADE = (0.005, 0.02)
 
 
@@ -142,7 +144,9 @@ def affine_kernel_sums(pi, pj, r0, x, x0, f, active, rho0, nhat, k, dk_df, resid
     """K_i = eq4_i(F_i D) - rho0_i, dK_i/dF and the fit's residual of every active particle.
 
     Args:
-        pi, pj, r0: Pair list and reference rest distances (only r0 > 0 bonds count).
+        pi: First particle of each pair.
+        pj: Second particle of each pair.
+        r0: Reference rest distance of each pair [cm]; only reference pairs (r0 > 0) count.
         x: Current positions (n, 3) [cm].
         x0: Reference positions (n, 3) [cm].
         f: (n, 3, 3) F_i (read where active).
@@ -188,8 +192,9 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a,
         resid: The least-squares residual sum_j |d_ij - F_i D_ij|^2 [cm2].
         trace_a: sum_j |D_ij|^2 = tr A_i [cm2].
         f: (n, 3, 3) F_i.
-        fade_start, fade_end: The non-affinity eta where psi starts to fall from 1 and where
-            it reaches 0 [-] (:data:`NONAFFINE_FADE`).
+        fade_start: The non-affinity eta where psi starts to fall from 1 [-]
+            (:data:`NONAFFINE_FADE`).
+        fade_end: The non-affinity eta where psi reaches 0 [-].
         correction: Out, w_i psi_i e_i, e_i = max(rho_F - rho0, 0) - K_i (0 where not
             active) [g/cm3]; a_i times it is the stretch fade's factor q_i.
         dcorr: Out, (n, 3, 3) -w_i psi_i de_i/dF
@@ -231,7 +236,9 @@ def misfit_forces(pi, pj, r0, x, spring, force):
     """Add the non-affinity fade's central bond forces -(spring_i + spring_j) d_ij; local.
 
     Args:
-        pi, pj, r0: Pair list and reference rest distances (only r0 > 0 bonds act).
+        pi: First particle of each pair.
+        pj: Second particle of each pair.
+        r0: Reference rest distance of each pair [cm]; only reference pairs (r0 > 0) act.
         x: Current positions (n, 3) [cm].
         spring: a_i times :func:`affine_correction`'s ``spring`` [g/us^2].
         force: (n, 3) accumulates the forces [g cm/us^2].

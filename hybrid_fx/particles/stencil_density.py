@@ -105,7 +105,8 @@ class StencilDensity:
         imbalance = deformation.stencil_imbalance(pi, pj, r0, xl)
         n = size_local
         a_inv, usable = deformation.stencil_inverse(a_sum[:n], count[:n], nhat, imbalance[:n])
-        return cls(form, a_inv, usable, np.trace(a_sum[:n], axis1=1, axis2=2).copy(), **options)
+        trace_a = np.trace(a_sum[:n], axis1=1, axis2=2).copy()
+        return cls(form, a_inv, usable, trace_a, **options)
 
     def evaluate(self, pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
                  r0: npt.NDArray[np.float64], xl: npt.NDArray[np.float64],
@@ -115,7 +116,9 @@ class StencilDensity:
         """The owned particles' stencil density at local positions ``xl``.
 
         Args:
-            pi, pj, r0: The local pair list.
+            pi: First particle of each local pair.
+            pj: Second particle of each local pair.
+            r0: Reference rest distance of each pair [cm].
             xl: Owned and halo positions [cm].
             x0: Owned and halo reference positions [cm].
             rho_kernel: The owned particles' eq 4 reference density [g/cm3].

@@ -76,7 +76,7 @@ def test_default_demo_agrees_across_ranks_and_forms_a_debris_cloud(tmp_path):
     # The demo is also a regression test: it must finish, keep energy to 2% (its stated
     # error is in docs/performance.md), push debris through the bumper, and agree across ranks
     # in what a user compares. Over the whole fragmenting run round-off grows (step counts
-    # 912 and 911).
+    # 894 and 891).
     summaries = {}
     for ranks in (1, 2):
         done = hybrid_fx(ranks, "run", str(DEMO), "--out", str(tmp_path / f"d{ranks}"),
@@ -88,15 +88,15 @@ def test_default_demo_agrees_across_ranks_and_forms_a_debris_cloud(tmp_path):
     assert s1["energy_rel_error"] < 0.02
     # What a user compares, to tolerances that fit a fragmenting run: the energy error, the
     # final energy and the failed elements (measured with the default affine-corrected
-    # density: errors 1.278e-3 and 1.234e-3, final energies 4.4e-5 apart, 723 and 725
+    # density: errors 1.259e-3 and 1.266e-3, final energies 6.4e-6 apart, 729 and 727
     # failed elements; with eq 4 alone 4.6e-6 apart).
     assert s2["energy_rel_error"] == pytest.approx(s1["energy_rel_error"], rel=0.1)
-    assert s2["energy_final"] == pytest.approx(s1["energy_final"], rel=1e-4)
+    assert s2["energy_final"] == pytest.approx(s1["energy_final"], rel=3e-5)
     assert s2["failed_elements"] == pytest.approx(s1["failed_elements"], rel=0.01)
     frame = last_frame(tmp_path / "d1")
     behind = frame["position"][:, 2] < -0.0635 - 0.3  # 3 mm behind the bumper's rear face
-    # measured 13.2% (1,082 of 8,192; eq 4 alone 11.6%; the projectile is 741, 9.0%: bumper
-    # debris too), mean speed 4.2 km/s
+    # measured 12.9% (1,057 of 8,192; eq 4 alone 11.6%; the projectile is 741, 9.0%: bumper
+    # debris too), mean speed 4.3 km/s
     assert behind.sum() > 0.08 * len(behind)
     assert np.linalg.norm(frame["velocity"][behind], axis=1).mean() > 0.2  # > 2 km/s
 

@@ -42,7 +42,7 @@ def test_the_affine_corrected_density_removes_the_kernels_uniaxial_error(report)
     # Planar Al-Al impact at 5 km/s, 0.5 mm cells. The eq 4 kernel reads low under uniaxial
     # strain (DESIGN.md section 5), so the shocked pressure is low; the default density is
     # exact there. Measured (1 rank, 2026-12-17): kernel P -14.4%, particle density -4.0%,
-    # Us +20.8%; affine-corrected P -3.8%, density -1.8%, lattice density -1.5%, Us +4.8%.
+    # Us +20.8%; affine-corrected P -3.9%, density -1.8%, lattice density -1.5%, Us +4.8%.
     _, results = report
     (kernel,) = _samples(results, "planar_5kms", "kernel")
     (grad,) = _samples(results, "planar_5kms", "affine_corrected")

@@ -164,9 +164,9 @@ def test_a_stencil_whose_f_reads_more_than_its_bonds_reads_rho0_and_forces_stay_
 
 def test_the_correction_fades_with_the_stencils_non_affinity_and_forces_stay_exact():
     # Given a compressed block jittered by 8% of a cell, some stencils are in the
-    # non-affinity fade (a crushed bond out of line reads eta ~ 0.04; a sound shocked
-    # stencil ~ 0), Then a stencil past the fade reads eq 4 alone, one inside it reads between,
-    # and the forces are the gradient of U = sum c_i rho_i (the residual's terms included).
+    # non-affinity fade (one bond crushed to 0.42 r0 reads eta = 0.026, an affine stencil 0),
+    # Then a stencil past the fade reads eq 4 alone, and the forces are the gradient of
+    # U = sum c_i rho_i through the fade (the misfit's terms included).
     rng = np.random.default_rng(2)
     b = bcc_block(3)
     pairs, sd = stencil(b)
