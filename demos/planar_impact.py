@@ -23,7 +23,7 @@ def main() -> None:
     ap.add_argument("--width", type=float, default=WIDTH, help="plate lateral size [cm]")
     ap.add_argument("--cfl", type=float, default=None, help="Courant number (default: 0.3)")
     ap.add_argument("--density", choices=list(DENSITY_MODELS), default=None,
-                    help="reference-density model (default: the scene default, kernel)")
+                    help="reference-density model (default: the scene default, affine_corrected)")
     args = ap.parse_args()
     r = measure(speed_km_s=args.speed, cell_size_cm=args.cell_size, width_cm=args.width,
                 cfl=args.cfl, density=args.density)

@@ -30,7 +30,7 @@ from hybrid_fx.eos import eos_arrays, stack_tables
 from hybrid_fx.kick_viscosity import ViscousRecord
 from hybrid_fx.materials import Material
 from hybrid_fx.neighbourhood import Neighbourhood
-from hybrid_fx.particles import affine_correction, deformation, kernels, state
+from hybrid_fx.particles import deformation, kernels, state
 from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.particles.stencil_density import STENCIL_FORMS, StencilDensity
 from hybrid_fx.scene import DENSITY_MODELS, VISCOSITY_UPDATES
@@ -303,9 +303,7 @@ class ParticleModel:
                             damping, visc_coef, touching,
                             viscous_force=self.viscosity_update == "rates")
         if self.stencil is not None:
-            deformation.bond_forces(nb.pi, nb.pj, nb.r0, xl, nb.x0, g_l, q_l, force)
-            if self.density == "affine_corrected":
-                affine_correction.misfit_forces(nb.pi, nb.pj, nb.r0, xl, spring_l, force)
+            deformation.bond_forces(nb.pi, nb.pj, nb.r0, xl, nb.x0, g_l, q_l, spring_l, force)
         if self.elements is not None:
             self.element_force = self.elements.forces(x)
             force[:n] += self.element_force

@@ -37,6 +37,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from hybrid_fx.particles.deformation import stencil_gradient
 from hybrid_fx.particles.kernels import REST_TOLERANCE
 
 #: Non-affinity eta_i = sum_j |d_ij - F_i D_ij|^2 / sum_j |D_ij|^2 where the correction starts
@@ -49,7 +50,7 @@ NONAFFINE_FADE = (0.005, 0.02)
 
 @numba.njit(cache=True, error_model="numpy")
 def affine_gradients(b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, active):
-    """F_i = B_i A_i^-1, F_i^-T and rho0 / det F_i of each particle whose correction counts.
+    """F_i = B_i A_i^-1, F_i^-T and rho0 / det F_i of each owned particle whose correction counts.
 
     Args:
         b: (n, 3, 3) B_i = sum_j d_ij D_ij^T [cm2].
@@ -70,28 +71,11 @@ def affine_gradients(b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, 
         active[i] = False
         if not usable[i] or count[i] != nhat[i] or w[i] <= 0.0:
             continue
-        for r in range(3):
-            for c in range(3):
-                f[i, r, c] = (b[i, r, 0] * a_inv[i, 0, c] + b[i, r, 1] * a_inv[i, 1, c]
-                              + b[i, r, 2] * a_inv[i, 2, c])
-        fi = f[i]
-        c00 = fi[1, 1] * fi[2, 2] - fi[1, 2] * fi[2, 1]
-        c01 = fi[1, 2] * fi[2, 0] - fi[1, 0] * fi[2, 2]
-        c02 = fi[1, 0] * fi[2, 1] - fi[1, 1] * fi[2, 0]
-        det = fi[0, 0] * c00 + fi[0, 1] * c01 + fi[0, 2] * c02
+        det = stencil_gradient(b, a_inv, i, f[i], f_inv_t[i])
         if det <= 0.0:
             continue
         active[i] = True
         rho_f[i] = rho0[i] / det
-        f_inv_t[i, 0, 0] = c00 / det
-        f_inv_t[i, 0, 1] = c01 / det
-        f_inv_t[i, 0, 2] = c02 / det
-        f_inv_t[i, 1, 0] = (fi[0, 2] * fi[2, 1] - fi[0, 1] * fi[2, 2]) / det
-        f_inv_t[i, 1, 1] = (fi[0, 0] * fi[2, 2] - fi[0, 2] * fi[2, 0]) / det
-        f_inv_t[i, 1, 2] = (fi[0, 1] * fi[2, 0] - fi[0, 0] * fi[2, 1]) / det
-        f_inv_t[i, 2, 0] = (fi[0, 1] * fi[1, 2] - fi[0, 2] * fi[1, 1]) / det
-        f_inv_t[i, 2, 1] = (fi[0, 2] * fi[1, 0] - fi[0, 0] * fi[1, 2]) / det
-        f_inv_t[i, 2, 2] = (fi[0, 0] * fi[1, 1] - fi[0, 1] * fi[1, 0]) / det
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -143,24 +127,33 @@ def _nonaffine_fade(eta, start, end):
 def affine_kernel_sums(pi, pj, r0, x, x0, f, active, rho0, nhat, k, dk_df, resid):
     """K_i = eq4_i(F_i D) - rho0_i, dK_i/dF and the fit's residual of every active particle.
 
+    The per-particle arrays (f, active, nhat, k, dk_df, resid) hold the owned particles only
+    (their length n); pair ends at n or beyond are halo particles, whose terms their own rank
+    finds.
+
     Args:
         pi: First particle of each pair.
         pj: Second particle of each pair.
         r0: Reference rest distance of each pair [cm]; only reference pairs (r0 > 0) count.
-        x: Current positions (n, 3) [cm].
-        x0: Reference positions (n, 3) [cm].
+        x: Current positions of the owned and halo particles [cm].
+        x0: Reference positions of the owned and halo particles [cm].
         f: (n, 3, 3) F_i (read where active).
         active: Particles whose correction counts (:func:`affine_gradients`).
-        rho0: Reference density [g/cm3].
+        rho0: Reference density of the owned and halo particles [g/cm3].
         nhat: Reference bonds expected.
         k: (n,) zeros in; K_i [g/cm3].
         dk_df: (n, 3, 3) zeros in; dK_i/dF_i [g/cm3].
         resid: (n,) zeros in; sum_j |d_ij - F_i D_ij|^2, the least-squares residual [cm2].
     """
+    n = active.shape[0]
     for p in range(pi.shape[0]):
         if r0[p] <= 0.0:
             continue
         i, j = pi[p], pj[p]
+        own_i = i < n and active[i]
+        own_j = j < n and active[j]
+        if not (own_i or own_j):
+            continue
         d0 = x0[j, 0] - x0[i, 0]
         d1 = x0[j, 1] - x0[i, 1]
         d2 = x0[j, 2] - x0[i, 2]
@@ -168,16 +161,16 @@ def affine_kernel_sums(pi, pj, r0, x, x0, f, active, rho0, nhat, k, dk_df, resid
         c0 = x[j, 0] - x[i, 0]
         c1 = x[j, 1] - x[i, 1]
         c2 = x[j, 2] - x[i, 2]
-        if active[i]:
+        if own_i:
             _affine_bond(f, i, d0, d1, d2, r0[p], rho0[j] / nhat[i], k, dk_df)
             resid[i] += _misfit(f, i, c0, c1, c2, d0, d1, d2)
-        if active[j]:
+        if own_j:
             _affine_bond(f, j, d0, d1, d2, r0[p], rho0[i] / nhat[j], k, dk_df)
             resid[j] += _misfit(f, j, c0, c1, c2, d0, d1, d2)
 
 
 @numba.njit(cache=True, error_model="numpy")
-def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, f,
+def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, b,
                       fade_start, fade_end, correction, dcorr, spring, eta):
     """The correction w_i psi_i e_i and its factors for the bond forces; local.
 
@@ -191,19 +184,20 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a,
         dk_df: (n, 3, 3) dK_i/dF_i [g/cm3].
         resid: The least-squares residual sum_j |d_ij - F_i D_ij|^2 [cm2].
         trace_a: sum_j |D_ij|^2 = tr A_i [cm2].
-        f: (n, 3, 3) F_i.
+        b: (n, 3, 3) B_i = F_i A_i, so that spring_i B_i A_i^-1 = spring_i F_i.
         fade_start: The non-affinity eta where psi starts to fall from 1 [-]
             (:data:`NONAFFINE_FADE`).
         fade_end: The non-affinity eta where psi reaches 0 [-].
         correction: Out, w_i psi_i e_i, e_i = max(rho_F - rho0, 0) - K_i (0 where not
             active) [g/cm3]; a_i times it is the stretch fade's factor q_i.
-        dcorr: Out, (n, 3, 3) -w_i psi_i de_i/dF
-            = w_i psi_i (rho_F F^-T [rho_F > rho0] + dK_i/dF) [g/cm3].
+        dcorr: Out, (n, 3, 3) the factor of G_i / a_i before A^-1:
+            w_i psi_i (rho_F F^-T [rho_F > rho0] + dK_i/dF) + spring_i B_i [g/cm3].
         spring: Out, d(rho_ref)/d(eta) * 2 / tr A = 2 w_i e_i psi'_i / tr A_i [g/cm5]. With
             d(eta_i)/d(d_ij) = 2 (d_ij - F_i D_ij) / tr A_i (the residual's gradient in F
             vanishes: F is its minimiser), particle i's term pushes j by
-            -a_i spring_i d_ij (:func:`misfit_forces`) + a_i spring_i F_i D_ij (added to G_i
-            after A^-1).
+            -a_i spring_i d_ij (the central term of
+            :func:`hybrid_fx.particles.deformation.bond_forces`) + a_i spring_i F_i D_ij
+            (in G_i, through dcorr's spring_i B_i).
         eta: Out, the non-affinity resid / tr A [-].
     """
     for i in range(correction.shape[0]):
@@ -228,29 +222,5 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a,
                 g = dk_df[i, r, c]
                 if compressed:
                     g += rho_f[i] * f_inv_t[i, r, c]
-                dcorr[i, r, c] = w[i] * psi * g
+                dcorr[i, r, c] = w[i] * psi * g + spring[i] * b[i, r, c]
 
-
-@numba.njit(cache=True, error_model="numpy")
-def misfit_forces(pi, pj, r0, x, spring, force):
-    """Add the non-affinity fade's central bond forces -(spring_i + spring_j) d_ij; local.
-
-    Args:
-        pi: First particle of each pair.
-        pj: Second particle of each pair.
-        r0: Reference rest distance of each pair [cm]; only reference pairs (r0 > 0) act.
-        x: Current positions (n, 3) [cm].
-        spring: a_i times :func:`affine_correction`'s ``spring`` [g/us^2].
-        force: (n, 3) accumulates the forces [g cm/us^2].
-    """
-    for p in range(pi.shape[0]):
-        if r0[p] <= 0.0:
-            continue
-        i, j = pi[p], pj[p]
-        s = spring[i] + spring[j]
-        if s == 0.0:
-            continue
-        for a in range(3):
-            fa = s * (x[j, a] - x[i, a])
-            force[j, a] -= fa
-            force[i, a] += fa

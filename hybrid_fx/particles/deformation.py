@@ -164,6 +164,36 @@ def bond_sums(pi, pj, r0, x, x0, b, count, w):
         w[j] *= phi
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def stencil_gradient(b, a_inv, i, f, f_inv_t):
+    """F = B_i A_i^-1 into f (3, 3) and, where det F > 0, F^-T into f_inv_t (3, 3); det F.
+
+    Shared by both stencil densities (:func:`gradient_density`,
+    :func:`hybrid_fx.particles.affine_correction.affine_gradients`).
+    """
+    for r in range(3):
+        for c in range(3):
+            f[r, c] = (b[i, r, 0] * a_inv[i, 0, c] + b[i, r, 1] * a_inv[i, 1, c]
+                       + b[i, r, 2] * a_inv[i, 2, c])
+    # Cofactors: det F F^-T = cof(F).
+    c00 = f[1, 1] * f[2, 2] - f[1, 2] * f[2, 1]
+    c01 = f[1, 2] * f[2, 0] - f[1, 0] * f[2, 2]
+    c02 = f[1, 0] * f[2, 1] - f[1, 1] * f[2, 0]
+    det = f[0, 0] * c00 + f[0, 1] * c01 + f[0, 2] * c02
+    if det <= 0.0:
+        return det
+    f_inv_t[0, 0] = c00 / det
+    f_inv_t[0, 1] = c01 / det
+    f_inv_t[0, 2] = c02 / det
+    f_inv_t[1, 0] = (f[0, 2] * f[2, 1] - f[0, 1] * f[2, 2]) / det
+    f_inv_t[1, 1] = (f[0, 0] * f[2, 2] - f[0, 2] * f[2, 0]) / det
+    f_inv_t[1, 2] = (f[0, 1] * f[2, 0] - f[0, 0] * f[2, 1]) / det
+    f_inv_t[2, 0] = (f[0, 1] * f[1, 2] - f[0, 2] * f[1, 1]) / det
+    f_inv_t[2, 1] = (f[0, 2] * f[1, 0] - f[0, 0] * f[1, 2]) / det
+    f_inv_t[2, 2] = (f[0, 0] * f[1, 1] - f[0, 1] * f[1, 0]) / det
+    return det
+
+
 @numba.njit(cache=True, error_model="numpy")
 def gradient_density(b, a_inv, usable, count, nhat, w, rho0, rho_kernel, rho_eff, weighted,
                      excess, f_inv_t):
@@ -185,21 +215,14 @@ def gradient_density(b, a_inv, usable, count, nhat, w, rho0, rho_kernel, rho_eff
     """
     n = rho_eff.shape[0]
     f = np.empty((3, 3))
+    inv_t = np.empty((3, 3))
     for i in range(n):
         rho_eff[i] = 0.0
         weighted[i] = 0.0
         excess[i] = 0.0
         if not usable[i] or count[i] != nhat[i] or w[i] <= 0.0:
             continue
-        for r in range(3):
-            for c in range(3):
-                f[r, c] = (b[i, r, 0] * a_inv[i, 0, c] + b[i, r, 1] * a_inv[i, 1, c]
-                           + b[i, r, 2] * a_inv[i, 2, c])
-        # Cofactors: det F F^-T = cof(F).
-        c00 = f[1, 1] * f[2, 2] - f[1, 2] * f[2, 1]
-        c01 = f[1, 2] * f[2, 0] - f[1, 0] * f[2, 2]
-        c02 = f[1, 0] * f[2, 1] - f[1, 1] * f[2, 0]
-        det = f[0, 0] * c00 + f[0, 1] * c01 + f[0, 2] * c02
+        det = stencil_gradient(b, a_inv, i, f, inv_t)
         if det <= 0.0:
             continue  # inverted stencil: only the kernel's repulsion is meaningful
         rf = rho0[i] / det
@@ -209,20 +232,12 @@ def gradient_density(b, a_inv, usable, count, nhat, w, rho0, rho_kernel, rho_eff
         rho_eff[i] = re
         weighted[i] = w[i] * rf
         excess[i] = w[i] * (rf - rho0[i])
-        f_inv_t[i, 0, 0] = c00 / det
-        f_inv_t[i, 0, 1] = c01 / det
-        f_inv_t[i, 0, 2] = c02 / det
-        f_inv_t[i, 1, 0] = (f[0, 2] * f[2, 1] - f[0, 1] * f[2, 2]) / det
-        f_inv_t[i, 1, 1] = (f[0, 0] * f[2, 2] - f[0, 2] * f[2, 0]) / det
-        f_inv_t[i, 1, 2] = (f[0, 1] * f[2, 0] - f[0, 0] * f[2, 1]) / det
-        f_inv_t[i, 2, 0] = (f[0, 1] * f[1, 2] - f[0, 2] * f[1, 1]) / det
-        f_inv_t[i, 2, 1] = (f[0, 2] * f[1, 0] - f[0, 0] * f[1, 2]) / det
-        f_inv_t[i, 2, 2] = (f[0, 0] * f[1, 1] - f[0, 1] * f[1, 0]) / det
+        f_inv_t[i] = inv_t
 
 
 @numba.njit(cache=True, error_model="numpy")
-def bond_forces(pi, pj, r0, x, x0, g, q, force):
-    """Add -dU0/dx of the rho_eff terms to force (n, 3) [g cm/us^2]; local.
+def bond_forces(pi, pj, r0, x, x0, g, q, spring, force):
+    """Add -dU0/dx of the stencil density's terms to force (n, 3) [g cm/us^2]; local.
 
     Args:
         pi: First particle of each pair.
@@ -234,6 +249,10 @@ def bond_forces(pi, pj, r0, x, x0, g, q, force):
             count [g/us^2].
         q: (n,) q_i = a_i w_i (rho_F,i - rho0_i), 0 where rho_eff does not count
             [g cm2/us^2].
+        spring: (n,) the central factor of the affine correction's non-affinity fade
+            (bond (i, j) pushes j by -(spring_i + spring_j) d_ij,
+            :func:`hybrid_fx.particles.affine_correction.affine_correction`); 0 for the max
+            form [g/us^2].
         force: (n, 3) accumulates the forces [g cm/us^2].
     """
     for p in range(pi.shape[0]):
@@ -248,10 +267,18 @@ def bond_forces(pi, pj, r0, x, x0, g, q, force):
                   + (g[i, 3 * a + 2] + g[j, 3 * a + 2]) * d2)
             force[j, a] += fa
             force[i, a] -= fa
+        ex, ey, ez = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2]
+        ss = spring[i] + spring[j]
+        if ss != 0.0:
+            force[j, 0] -= ss * ex
+            force[j, 1] -= ss * ey
+            force[j, 2] -= ss * ez
+            force[i, 0] += ss * ex
+            force[i, 1] += ss * ey
+            force[i, 2] += ss * ez
         qs = q[i] + q[j]
         if qs == 0.0:
             continue
-        ex, ey, ez = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2]
         r = np.sqrt(ex * ex + ey * ey + ez * ez)
         phi, dphi = _fade(r / r0[p])
         if dphi == 0.0 or phi == 0.0:

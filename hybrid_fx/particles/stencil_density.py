@@ -38,10 +38,9 @@ class StencilTerms:
             out: where the max form's gradient density wins, and where the affine
             correction's density is held at rho0.
         weight: (n,) q_i / a_i [g/cm3], the factor of the fade's bond term.
-        gradient: (n, 3, 3) G_i / a_i before A^-1, i.e. -d(rho_ref)/dF [g/cm3].
+        gradient: (n, 3, 3) G_i / a_i before A^-1 [g/cm3].
         spring: (n,) the non-affinity fade's central bond factor per unit a [g/cm5]
-            (:func:`hybrid_fx.particles.affine_correction.misfit_forces`; 0 for the max form).
-        spring_f: (n, 3, 3) spring_i F_i, the same fade's part of G_i / a_i after A^-1.
+            (:func:`hybrid_fx.particles.deformation.bond_forces`; 0 for the max form).
         nonaffinity: (n,) eta_i of the affine correction (0 for the max form) [-].
     """
 
@@ -52,7 +51,6 @@ class StencilTerms:
     weight: npt.NDArray[np.float64]
     gradient: npt.NDArray[np.float64]
     spring: npt.NDArray[np.float64]
-    spring_f: npt.NDArray[np.float64]
     nonaffinity: npt.NDArray[np.float64]
 
     @property
@@ -63,7 +61,7 @@ class StencilTerms:
     def factors(self, a: npt.NDArray[np.float64]
                 ) -> tuple[npt.NDArray[np.float64], ...]:
         """(a_ref, q, G (n, 9), spring) for the pair and bond kernels, given a = m P / rho^2."""
-        g = a[:, None, None] * (np.matmul(self.gradient, self.a_inv) + self.spring_f)
+        g = a[:, None, None] * np.matmul(self.gradient, self.a_inv)
         a_ref = np.where(self.eq4_off, 0.0, a)
         return a_ref, a * self.weight, g.reshape(-1, 9), a * self.spring
 
@@ -94,11 +92,8 @@ class StencilDensity:
     @classmethod
     def at_rest(cls, form: str, pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
                 r0: npt.NDArray[np.float64], xl: npt.NDArray[np.float64], *, size_local: int,
-                nhat: npt.NDArray[np.float64], **options) -> StencilDensity:
-        """From the pair list at rest (every reference bond present) and local positions.
-
-        ``options`` go to the constructor.
-        """
+                nhat: npt.NDArray[np.float64]) -> StencilDensity:
+        """From the pair list at rest (every reference bond present) and local positions."""
         a_sum = np.zeros((xl.shape[0], 3, 3))
         count = np.zeros(xl.shape[0], dtype=np.int64)
         deformation.bond_sums(pi, pj, r0, xl, xl, a_sum, count, np.ones(xl.shape[0]))
@@ -106,7 +101,7 @@ class StencilDensity:
         n = size_local
         a_inv, usable = deformation.stencil_inverse(a_sum[:n], count[:n], nhat, imbalance[:n])
         trace_a = np.trace(a_sum[:n], axis1=1, axis2=2).copy()
-        return cls(form, a_inv, usable, trace_a, **options)
+        return cls(form, a_inv, usable, trace_a)
 
     def evaluate(self, pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
                  r0: npt.NDArray[np.float64], xl: npt.NDArray[np.float64],
@@ -131,42 +126,33 @@ class StencilDensity:
         count = np.zeros(xl.shape[0], dtype=np.int64)
         w = np.ones(xl.shape[0])
         deformation.bond_sums(pi, pj, r0, xl, x0, b, count, w)
+        b, count, w = b[:n], count[:n], w[:n]  # only the owned particles' stencils count here
         rho_kernel = np.ascontiguousarray(rho_kernel)
         f_inv_t = np.zeros((n, 3, 3))
         if self.form == "deformation_gradient":
             rho_eff, weighted, excess = np.zeros(n), np.zeros(n), np.zeros(n)
-            deformation.gradient_density(b[:n], self.a_inv, self.usable, count[:n], nhat,
-                                         w[:n], rho0, rho_kernel, rho_eff, weighted, excess,
-                                         f_inv_t)
+            deformation.gradient_density(b, self.a_inv, self.usable, count, nhat, w, rho0,
+                                         rho_kernel, rho_eff, weighted, excess, f_inv_t)
             active = rho_eff > 0.0
             return StencilTerms(np.where(active, rho_eff, rho_kernel), active, self.a_inv,
                                 active, excess, weighted[:, None, None] * f_inv_t, np.zeros(n),
-                                np.zeros((n, 3, 3)), np.zeros(n))
-        # Affine-corrected eq 4: only the owned particles' corrections are found here (the
-        # halo's F is not needed; their bond forces come through G on the halo).
-        nl = xl.shape[0]
-        f = np.zeros((nl, 3, 3))
-        rho_f, active_l = np.zeros(nl), np.zeros(nl, dtype=np.bool_)
-        usable_l = np.zeros(nl, dtype=np.bool_)
-        usable_l[:n] = self.usable
-        nhat_l = np.ones(nl)
-        nhat_l[:n] = nhat
-        a_inv_l = np.zeros((nl, 3, 3))
-        a_inv_l[:n] = self.a_inv
-        rho0_l = np.ascontiguousarray(rho0_local)
-        inv_t_l = np.zeros((nl, 3, 3))
-        affine_correction.affine_gradients(b, a_inv_l, usable_l, count, nhat_l, w, rho0_l, f,
-                                           inv_t_l, rho_f, active_l)
-        k, dk_df, resid = np.zeros(nl), np.zeros((nl, 3, 3)), np.zeros(nl)
-        affine_correction.affine_kernel_sums(pi, pj, r0, xl, x0, f, active_l, rho0_l, nhat_l,
-                                             k, dk_df, resid)
+                                np.zeros(n))
+        # Affine-corrected eq 4 of the owned particles; the halo's own ranks find theirs, and
+        # their bond forces arrive through G and q on the halo.
+        f = np.zeros((n, 3, 3))
+        rho_f, active = np.zeros(n), np.zeros(n, dtype=np.bool_)
+        affine_correction.affine_gradients(b, self.a_inv, self.usable, count, nhat, w, rho0, f,
+                                           f_inv_t, rho_f, active)
+        k, dk_df, resid = np.zeros(n), np.zeros((n, 3, 3)), np.zeros(n)
+        affine_correction.affine_kernel_sums(pi, pj, r0, xl, x0, f, active,
+                                             np.ascontiguousarray(rho0_local), nhat, k, dk_df,
+                                             resid)
         correction, dcorr = np.zeros(n), np.zeros((n, 3, 3))
         spring, eta = np.zeros(n), np.zeros(n)
-        affine_correction.affine_correction(active_l[:n], w[:n], rho0, rho_f[:n], k[:n],
-                                            inv_t_l[:n], dk_df[:n], resid[:n], self.trace_a,
-                                            f[:n], *self.nonaffine_fade, correction, dcorr,
-                                            spring, eta)
-        active = active_l[:n] & (eta < self.nonaffine_fade[1])
+        affine_correction.affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid,
+                                            self.trace_a, b, *self.nonaffine_fade, correction,
+                                            dcorr, spring, eta)
+        active &= eta < self.nonaffine_fade[1]
         # The particle terms carry compression only: where the correction would take the
         # density below rho0 (a sheared, flowing stencil whose bonds have relaxed while F
         # still reads the shear) it is held at rho0, and depends on nothing.
@@ -176,4 +162,4 @@ class StencilDensity:
         spring[floor] = 0.0
         weight = np.where(floor, 0.0, correction)
         return StencilTerms(rho_kernel + correction, active, self.a_inv, floor, weight,
-                            dcorr, spring, spring[:, None, None] * f[:n], eta)
+                            dcorr, spring, eta)
