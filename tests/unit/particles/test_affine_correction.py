@@ -3,17 +3,16 @@
 import numpy as np
 import pytest
 
-from hybrid_fx.particles import affine_correction, deformation, kernels
+from hybrid_fx.particles import deformation, kernels
 from hybrid_fx.particles.stencil_density import StencilDensity
-from tests.unit.particles.test_deformation import _pairs
+from tests.unit.particles.test_deformation import _pairs, assert_forces_are_the_gradient
 from tests.unit.particles.test_kernels import BETA, RHO0, bcc_block
 
 
-def stencil(b, form="affine_corrected", **options):
+def stencil(b, form="affine_corrected"):
     pairs = _pairs(b)[0]
     x = np.ascontiguousarray(b["x"])
-    return pairs, StencilDensity.at_rest(form, *pairs, x, size_local=len(x), nhat=b["nhat"],
-                                         **options)
+    return pairs, StencilDensity.at_rest(form, *pairs, x, size_local=len(x), nhat=b["nhat"])
 
 
 def density(b, x, pairs, sd):
@@ -83,13 +82,19 @@ def _energy_and_forces(b, x, coef, pairs, sd):
     terms, _ = density(b, x, pairs, sd)
     a_ref, q, g, spring = terms.factors(coef)
     force = np.zeros((n, 3))
-    deformation.bond_forces(*pairs, x, b["x"], np.ascontiguousarray(g), q, force)
-    affine_correction.misfit_forces(*pairs, x, spring, force)
+    deformation.bond_forces(*pairs, x, b["x"], np.ascontiguousarray(g), q, spring, force)
     zeros = [np.zeros(n) for _ in range(4)]
     kernels.pair_forces(*pairs, x, np.zeros((n, 3)), b["rho0"], b["h"], b["nhat"], 0.0, coef,
                         a_ref, np.ones(n), np.ones(n), np.ones(n), np.ones(n), 0.0, 0.0, 0.0,
                         1.0, force, *zeros, np.zeros(len(pairs[0])), np.zeros(n))
     return float(coef @ terms.rho_ref), force, terms
+
+
+def _assert_exact_forces(b, x, coef, pairs, sd, particles):
+    """The kernels' forces on ``particles`` are -dU/dx by central differences, to 1e-6."""
+    force = _energy_and_forces(b, x, coef, pairs, sd)[1]
+    assert_forces_are_the_gradient(lambda y: _energy_and_forces(b, y, coef, pairs, sd)[0], x,
+                                   force, particles)
 
 
 def test_forces_are_the_gradient_of_the_corrected_density_with_stretched_bonds():
@@ -103,21 +108,14 @@ def test_forces_are_the_gradient_of_the_corrected_density_with_stretched_bonds()
     corner = 13
     x[corner] += np.array([0.0, 0.0, 0.03])
     coef = rng.uniform(0.5, 1.5, len(x))
-    _, force, terms = _energy_and_forces(b, x, coef, pairs, sd)
+    terms = _energy_and_forces(b, x, coef, pairs, sd)[2]
     w = np.ones(len(x))
     deformation.bond_sums(*pairs, np.ascontiguousarray(x), b["x"], np.zeros((len(x), 3, 3)),
                           np.zeros(len(x), np.int64), w)
     faded = (w > 0) & (w < 1) & terms.active
     assert faded.any(), "no particle in the fade range"
-    for k in [corner, *np.flatnonzero(faded)[:3], *np.flatnonzero(b["kind"] == 1)[:3]]:
-        for d in range(3):
-            e = 1e-7
-            xp, xm = x.copy(), x.copy()
-            xp[k, d] += e
-            xm[k, d] -= e
-            g = (_energy_and_forces(b, xp, coef, pairs, sd)[0]
-                 - _energy_and_forces(b, xm, coef, pairs, sd)[0]) / (2 * e)
-            assert force[k, d] == pytest.approx(-g, rel=1e-6, abs=1e-6 * np.abs(force).max())
+    _assert_exact_forces(b, x, coef, pairs, sd, [corner, *np.flatnonzero(faded)[:3],
+                                                 *np.flatnonzero(b["kind"] == 1)[:3]])
 
 
 def test_the_forces_are_equal_and_opposite_and_torque_free():
@@ -149,17 +147,9 @@ def test_a_stencil_whose_f_reads_more_than_its_bonds_reads_rho0_and_forces_stay_
     np.testing.assert_allclose(terms.rho_ref[floored], RHO0, rtol=1e-14)
     assert np.all(terms.rho_ref >= RHO0 * (1 - 1e-14))
     assert np.all(rho_k[floored] > RHO0)  # eq 4 alone reads these compressed
-    coef = rng.uniform(0.5, 1.5, len(x))
-    _, force, _ = _energy_and_forces(b, x, coef, pairs, sd)
-    for k in [*np.flatnonzero(floored)[:3], *np.flatnonzero(terms.active & ~floored)[:3]]:
-        for d in range(3):
-            e = 1e-7
-            xp, xm = x.copy(), x.copy()
-            xp[k, d] += e
-            xm[k, d] -= e
-            g = (_energy_and_forces(b, xp, coef, pairs, sd)[0]
-                 - _energy_and_forces(b, xm, coef, pairs, sd)[0]) / (2 * e)
-            assert force[k, d] == pytest.approx(-g, rel=1e-6, abs=1e-6 * np.abs(force).max())
+    _assert_exact_forces(b, x, rng.uniform(0.5, 1.5, len(x)), pairs, sd,
+                         [*np.flatnonzero(floored)[:3],
+                          *np.flatnonzero(terms.active & ~floored)[:3]])
 
 
 def test_the_correction_fades_with_the_stencils_non_affinity_and_forces_stay_exact():
@@ -178,14 +168,5 @@ def test_the_correction_fades_with_the_stencils_non_affinity_and_forces_stay_exa
     gone = sd.usable & (eta >= end)
     assert fading.any() and gone.any()
     np.testing.assert_array_equal(terms.rho_ref[gone], rho_k[gone])
-    coef = rng.uniform(0.5, 1.5, len(x))
-    _, force, _ = _energy_and_forces(b, x, coef, pairs, sd)
-    for k in [*np.flatnonzero(fading)[:4], *np.flatnonzero(gone)[:2]]:
-        for d in range(3):
-            e = 1e-7
-            xp, xm = x.copy(), x.copy()
-            xp[k, d] += e
-            xm[k, d] -= e
-            g = (_energy_and_forces(b, xp, coef, pairs, sd)[0]
-                 - _energy_and_forces(b, xm, coef, pairs, sd)[0]) / (2 * e)
-            assert force[k, d] == pytest.approx(-g, rel=1e-6, abs=1e-6 * np.abs(force).max())
+    _assert_exact_forces(b, x, rng.uniform(0.5, 1.5, len(x)), pairs, sd,
+                         [*np.flatnonzero(fading)[:4], *np.flatnonzero(gone)[:2]])

@@ -97,6 +97,17 @@ def test_uniform_compression_gives_rho0_over_lambda_cubed():
     np.testing.assert_allclose(np.maximum(rho_f, rho_k)[usable], RHO0 / lam**3, rtol=1e-12)
 
 
+def assert_forces_are_the_gradient(energy, x, force, particles, step=1e-7):
+    """force[k] == -dU/dx_k by central differences of energy(x) (step [cm]) to 1e-6."""
+    for k in particles:
+        for d in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[k, d] += step
+            xm[k, d] -= step
+            g = (energy(xp) - energy(xm)) / (2 * step)
+            assert force[k, d] == pytest.approx(-g, rel=1e-6, abs=1e-6 * np.abs(force).max())
+
+
 def _energy_and_forces(b, x, coef, pairs):
     """U = sum_i c_i rho_i (reference density, eq 4 or rho_eff) and -dU/dx from the kernels."""
     n = len(x)
@@ -105,7 +116,8 @@ def _energy_and_forces(b, x, coef, pairs):
     a_inv = pairs[1]
     g = ((coef * weighted)[:, None, None] * (f_inv_t @ a_inv)).reshape(n, 9)
     force = np.zeros((n, 3))
-    deformation.bond_forces(*pairs[0], np.ascontiguousarray(x), b["x"], g, coef * excess, force)
+    deformation.bond_forces(*pairs[0], np.ascontiguousarray(x), b["x"], g, coef * excess,
+                            np.zeros(n), force)
     a_ref = np.where(rho_f > 0, 0.0, coef)
     zeros = [np.zeros(n) for _ in range(4)]
     kernels.pair_forces(*pairs[0], np.ascontiguousarray(x), np.zeros((n, 3)), b["rho0"], b["h"],
@@ -132,15 +144,9 @@ def test_forces_are_the_gradient_of_the_reference_density_with_stretched_bonds()
                           np.zeros(len(x), np.int64), w)
     faded = (w > 0) & (w < 1) & (rho_f > 0)
     assert faded.any(), "no particle in the fade range"
-    for k in [corner, *np.flatnonzero(faded)[:3], *np.flatnonzero(b["kind"] == 1)[:2]]:
-        for d in range(3):
-            e = 1e-7
-            xp, xm = x.copy(), x.copy()
-            xp[k, d] += e
-            xm[k, d] -= e
-            g = (_energy_and_forces(b, xp, coef, pairs)[0]
-                 - _energy_and_forces(b, xm, coef, pairs)[0]) / (2 * e)
-            assert force[k, d] == pytest.approx(-g, rel=1e-6, abs=1e-6 * np.abs(force).max())
+    assert_forces_are_the_gradient(lambda y: _energy_and_forces(b, y, coef, pairs)[0], x, force,
+                                   [corner, *np.flatnonzero(faded)[:3],
+                                    *np.flatnonzero(b["kind"] == 1)[:2]])
 
 
 def test_bond_forces_are_equal_and_opposite_and_torque_free():
