@@ -101,6 +101,8 @@ class ParticleModel:
         self._last_x: npt.NDArray[np.float64] | None = None  # positions at the last evaluation
         # The stencil of the deformation-gradient densities, found at rest (None: eq 4).
         self.stencil: StencilDensity | None = None
+        #: The owned particles' reference bonds in the current pair list (stencil forms).
+        self._bonds: deformation.Bonds | None = None
         #: Owned particles whose stencil term counted at the last evaluation.
         self.gradient_density_count = 0
         self.comm = comm
@@ -192,6 +194,8 @@ class ParticleModel:
         if self.stencil is not None:
             nb.r0 = deformation.bonded_pairs(nb.pi, nb.pj, nb.r0, nb.x0, nb.columns[2],
                                              nb.body, nb.usable_local)
+            self._bonds = deformation.reference_bonds(nb.pi, nb.pj, nb.r0,
+                                                      size_local=self.size_local)
 
     def _limit_radii_at_rest(self) -> None:
         """Shrink h_p where a non-reference pair of one body sits inside the eq 5 support.
@@ -264,7 +268,8 @@ class ParticleModel:
         kernels.kernel_density(nb.pi, nb.pj, nb.r0, xl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                                rho_ref, rho_contact)
         if self.stencil is not None:
-            terms = self.stencil.evaluate(nb.pi, nb.pj, nb.r0, xl, nb.x0, rho_ref[:n],
+            assert self._bonds is not None  # (made with the pairs)
+            terms = self.stencil.evaluate(self._bonds, xl, nb.x0, rho_ref[:n],
                                           nhat=self.particles.nhat, rho0_local=rho0_l)
             rho_o = terms.rho_ref + rho_contact[:n]
             self.gradient_density_count = terms.count
@@ -303,7 +308,7 @@ class ParticleModel:
                             damping, visc_coef, touching,
                             viscous_force=self.viscosity_update == "rates")
         if self.stencil is not None:
-            deformation.bond_forces(nb.pi, nb.pj, nb.r0, xl, nb.x0, g_l, q_l, spring_l, force)
+            deformation.bond_forces(self._bonds, xl, nb.x0, g_l, q_l, spring_l, force)
         if self.elements is not None:
             self.element_force = self.elements.forces(x)
             force[:n] += self.element_force

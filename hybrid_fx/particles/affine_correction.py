@@ -123,18 +123,16 @@ def _nonaffine_fade(eta, start, end):
     return 1.0 - t * t * (3.0 - 2.0 * t), -6.0 * t * (1.0 - t) / width
 
 
-@numba.njit(cache=True, error_model="numpy")
-def affine_kernel_sums(pi, pj, r0, x, x0, f, active, rho0, nhat, k, dk_df, resid):
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def affine_kernel_sums(bonds, x, x0, f, active, rho0, nhat, k, dk_df, resid):
     """K_i = eq4_i(F_i D) - rho0_i, dK_i/dF and the fit's residual of every active particle.
 
-    The per-particle arrays (f, active, nhat, k, dk_df, resid) hold the owned particles only
-    (their length n); pair ends at n or beyond are halo particles, whose terms their own rank
-    finds.
+    The per-particle arrays (f, active, nhat, k, dk_df, resid) hold the owned particles
+    only (their length n), as ``bonds`` does; bond ends at n or beyond are halo particles.
 
     Args:
-        pi: First particle of each pair.
-        pj: Second particle of each pair.
-        r0: Reference rest distance of each pair [cm]; only reference pairs (r0 > 0) count.
+        bonds: The owned particles' reference bonds
+            (:class:`hybrid_fx.particles.deformation.Bonds`).
         x: Current positions of the owned and halo particles [cm].
         x0: Reference positions of the owned and halo particles [cm].
         f: (n, 3, 3) F_i (read where active).
@@ -145,28 +143,18 @@ def affine_kernel_sums(pi, pj, r0, x, x0, f, active, rho0, nhat, k, dk_df, resid
         dk_df: (n, 3, 3) zeros in; dK_i/dF_i [g/cm3].
         resid: (n,) zeros in; sum_j |d_ij - F_i D_ij|^2, the least-squares residual [cm2].
     """
-    n = active.shape[0]
-    for p in range(pi.shape[0]):
-        if r0[p] <= 0.0:
+    start, other, rest = bonds
+    for i in numba.prange(start.shape[0] - 1):
+        if not active[i]:
             continue
-        i, j = pi[p], pj[p]
-        own_i = i < n and active[i]
-        own_j = j < n and active[j]
-        if not (own_i or own_j):
-            continue
-        d0 = x0[j, 0] - x0[i, 0]
-        d1 = x0[j, 1] - x0[i, 1]
-        d2 = x0[j, 2] - x0[i, 2]
-        # Bond i -> j is D for i and -D for j: |F D| and (F D) D^T are even in D.
-        c0 = x[j, 0] - x[i, 0]
-        c1 = x[j, 1] - x[i, 1]
-        c2 = x[j, 2] - x[i, 2]
-        if own_i:
-            _affine_bond(f, i, d0, d1, d2, r0[p], rho0[j] / nhat[i], k, dk_df)
-            resid[i] += _misfit(f, i, c0, c1, c2, d0, d1, d2)
-        if own_j:
-            _affine_bond(f, j, d0, d1, d2, r0[p], rho0[i] / nhat[j], k, dk_df)
-            resid[j] += _misfit(f, j, c0, c1, c2, d0, d1, d2)
+        for b in range(start[i], start[i + 1]):
+            j = other[b]
+            d0 = x0[j, 0] - x0[i, 0]
+            d1 = x0[j, 1] - x0[i, 1]
+            d2 = x0[j, 2] - x0[i, 2]
+            _affine_bond(f, i, d0, d1, d2, rest[b], rho0[j] / nhat[i], k, dk_df)
+            resid[i] += _misfit(f, i, x[j, 0] - x[i, 0], x[j, 1] - x[i, 1],
+                                x[j, 2] - x[i, 2], d0, d1, d2)
 
 
 @numba.njit(cache=True, error_model="numpy")

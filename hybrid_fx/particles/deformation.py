@@ -41,16 +41,24 @@ only on reference data, so it never changes during a run: marking by the current
 instead switched eq 5 on and off at pair-list rebuilds and gained 5% of the energy in the
 20 km/s scene (docs/method.md).
 
+Bond passes. The stencil sums run over :class:`Bonds`, each owned particle's reference
+bonds seen from its own end, particle by particle on numba's threads: a particle writes only
+its own sums, so no thread shares one and the result does not depend on the number of
+threads. The bond forces push both ends, and take each bond once, with a sum per thread.
+
 All functions are local, compiled and never raise.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numba
 import numpy as np
 import numpy.typing as npt
 
 from hybrid_fx.particles.kernels import REST_TOLERANCE
+from hybrid_fx.threads import chunk, threads_for
 
 #: Smallest eigenvalue ratio of A_i for which rho_F is used: bonds spanning a plane or a line
 #: (a body's edges and corners) give a singular A_i.
@@ -68,6 +76,60 @@ TAPER_START, TAPER_END = 1.1, 1.2
 #: Bonded pairs: reference distance below this times h_i + h_j (2 h ~ the rest distance r0;
 #: takes the lattice neighbours up to two cells apart, 2.31 r0 on a regular lattice).
 BONDED_REACH = 2.5
+#: Owned particles per thread below which :func:`bond_forces` runs on one thread (its
+#: per-thread sums cost more than they save; about 4 bonds per particle).
+MIN_PARTICLES_PER_THREAD = 5_000
+
+
+class Bonds(NamedTuple):
+    """Each owned particle's reference bonds, seen from its own end (compressed rows); local.
+
+    Bond k of owned particle i (start[i] <= k < start[i + 1]) joins it to local particle
+    ``other[k]`` (owned or halo) at reference rest distance ``rest[k]`` [cm]; a bond between
+    two owned particles is listed at both ends. Made once per pair list
+    (:func:`reference_bonds`); numba takes it as one argument.
+    """
+
+    start: npt.NDArray[np.int64]
+    other: npt.NDArray[np.int32]
+    rest: npt.NDArray[np.float64]
+
+
+@numba.njit(cache=True)
+def _bond_rows(pi, pj, r0, n):
+    start = np.zeros(n + 1, np.int64)
+    for p in range(pi.shape[0]):
+        if r0[p] > 0.0:
+            if pi[p] < n:
+                start[pi[p] + 1] += 1
+            if pj[p] < n:
+                start[pj[p] + 1] += 1
+    for i in range(n):
+        start[i + 1] += start[i]
+    other = np.empty(start[n], np.int32)
+    rest = np.empty(start[n])
+    fill = start[:n].copy()
+    for p in range(pi.shape[0]):
+        if r0[p] > 0.0:
+            for a, b in ((pi[p], pj[p]), (pj[p], pi[p])):
+                if a < n:
+                    other[fill[a]] = b
+                    rest[fill[a]] = r0[p]
+                    fill[a] += 1
+    return start, other, rest
+
+
+def reference_bonds(pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
+                    r0: npt.NDArray[np.float64], *, size_local: int) -> Bonds:
+    """The reference pairs (r0 > 0) of a pair list as :class:`Bonds` of the owned particles.
+
+    Args:
+        pi: First particle of each pair.
+        pj: Second particle of each pair.
+        r0: Reference rest distance of each pair [cm] (> 0: a reference bond).
+        size_local: Number of owned particles (local indices below it).
+    """
+    return Bonds(*_bond_rows(pi, pj, r0, size_local))
 
 
 def bonded_pairs(pi, pj, r0, x0, h, body, full_stencil):
@@ -138,30 +200,29 @@ def _fade(s):
     return 1.0 - t * t * (3.0 - 2.0 * t), -6.0 * t * (1.0 - t) / width
 
 
-@numba.njit(cache=True, error_model="numpy")
-def bond_sums(pi, pj, r0, x, x0, b, count, w):
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def bond_sums(bonds, x, x0, b, count, w):
     """One pass over the reference bonds: B_i, bond counts and stretch weights; local.
 
-    Adds sum_j (x_j - x_i)(X_j - X_i)^T to b (n, 3, 3), counts each particle's bonds in
-    count, and multiplies w (pre-filled with 1) by phi(r / r0) of every bond.
+    For each owned particle i of ``bonds`` (:class:`Bonds`), adds
+    sum_j (x_j - x_i)(X_j - X_i)^T to b[i] (3, 3), its number of bonds to count[i], and
+    multiplies w[i] (pre-filled with 1) by phi(r / r0) of every bond.
     """
-    for p in range(pi.shape[0]):
-        if r0[p] <= 0.0:
-            continue
-        i, j = pi[p], pj[p]
-        r2 = 0.0
-        for a in range(3):
-            d = x[j, a] - x[i, a]
-            r2 += d * d
-            for c in range(3):
-                dd = d * (x0[j, c] - x0[i, c])
-                b[i, a, c] += dd
-                b[j, a, c] += dd
-        count[i] += 1
-        count[j] += 1
-        phi, _ = _fade(np.sqrt(r2) / r0[p])
-        w[i] *= phi
-        w[j] *= phi
+    start, other, rest = bonds
+    for i in numba.prange(start.shape[0] - 1):
+        wi = 1.0
+        for k in range(start[i], start[i + 1]):
+            j = other[k]
+            r2 = 0.0
+            for a in range(3):
+                d = x[j, a] - x[i, a]
+                r2 += d * d
+                for c in range(3):
+                    b[i, a, c] += d * (x0[j, c] - x0[i, c])
+            phi, _ = _fade(np.sqrt(r2) / rest[k])
+            wi *= phi
+        count[i] += start[i + 1] - start[i]
+        w[i] *= wi
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -236,57 +297,69 @@ def gradient_density(b, a_inv, usable, count, nhat, w, rho0, rho_kernel, rho_eff
 
 
 @numba.njit(cache=True, error_model="numpy")
-def bond_forces(pi, pj, r0, x, x0, g, q, spring, force):
+def _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, force):
+    """:func:`bond_forces` of the bonds of owned particles [lo, hi); each bond once."""
+    for i in range(lo, hi):
+        for k in range(start[i], start[i + 1]):
+            j = other[k]
+            if j < i:
+                continue  # a bond of two owned particles: its lower end takes it
+            d0 = x0[j, 0] - x0[i, 0]
+            d1 = x0[j, 1] - x0[i, 1]
+            d2 = x0[j, 2] - x0[i, 2]
+            ex, ey, ez = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2]
+            c = spring[i] + spring[j]
+            qs = q[i] + q[j]
+            if qs != 0.0:
+                r = np.sqrt(ex * ex + ey * ey + ez * ez)
+                phi, dphi = _fade(r / rest[k])
+                if dphi != 0.0 and phi != 0.0:  # (phi = 0 makes w = 0 and q = 0 at both ends)
+                    c += qs * dphi / (phi * rest[k] * r)
+            for a in range(3):
+                fa = ((g[i, 3 * a] + g[j, 3 * a]) * d0 + (g[i, 3 * a + 1] + g[j, 3 * a + 1]) * d1
+                      + (g[i, 3 * a + 2] + g[j, 3 * a + 2]) * d2)
+                e = ex if a == 0 else (ey if a == 1 else ez)
+                force[j, a] += fa - c * e
+                force[i, a] -= fa - c * e
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, force):
+    n = start.shape[0] - 1
+    buf = np.zeros((nt, force.shape[0], 3))  # bonds push both ends: one sum per thread
+    for t in numba.prange(nt):
+        lo, hi = chunk(n, t, nt)
+        _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, buf[t])
+    for i in numba.prange(force.shape[0]):
+        for t in range(nt):
+            for a in range(3):
+                force[i, a] += buf[t, i, a]
+
+
+def bond_forces(bonds, x, x0, g, q, spring, force):
     """Add -dU0/dx of the stencil density's terms to force (n, 3) [g cm/us^2]; local.
 
+    Bond (i, j) pushes j by (G_i + G_j) D_ij - (spring_i + spring_j) d_ij
+    - (q_i + q_j) phi'/(phi r0 r) d_ij, with D_ij = X_j - X_i and d_ij = x_j - x_i, and i
+    by the opposite. The bonds are split over numba's threads by owned particle, each
+    thread with sums of its own (as the pair kernels).
+
     Args:
-        pi: First particle of each pair.
-        pj: Second particle of each pair.
-        r0: Reference rest distance of each pair [cm]; only reference pairs (r0 > 0) act.
-        x: Current positions (n, 3) [cm].
-        x0: Reference positions (n, 3) [cm].
+        bonds: The owned particles' reference bonds (:class:`Bonds`).
+        x: Current positions of the owned and halo particles (n, 3) [cm].
+        x0: Reference positions of the owned and halo particles (n, 3) [cm].
         g: (n, 9) G_i = a_i w_i rho_F,i F_i^-T A_i^-1 row-major, 0 where rho_eff does not
             count [g/us^2].
         q: (n,) q_i = a_i w_i (rho_F,i - rho0_i), 0 where rho_eff does not count
             [g cm2/us^2].
         spring: (n,) the central factor of the affine correction's non-affinity fade
-            (bond (i, j) pushes j by -(spring_i + spring_j) d_ij,
-            :func:`hybrid_fx.particles.affine_correction.affine_correction`); 0 for the max
+            (:func:`hybrid_fx.particles.affine_correction.affine_correction`); 0 for the max
             form [g/us^2].
-        force: (n, 3) accumulates the forces [g cm/us^2].
+        force: (n, 3) accumulates the forces [g cm/us^2] (halo rows come out incomplete).
     """
-    for p in range(pi.shape[0]):
-        if r0[p] <= 0.0:
-            continue
-        i, j = pi[p], pj[p]
-        d0 = x0[j, 0] - x0[i, 0]
-        d1 = x0[j, 1] - x0[i, 1]
-        d2 = x0[j, 2] - x0[i, 2]
-        for a in range(3):
-            fa = ((g[i, 3 * a] + g[j, 3 * a]) * d0 + (g[i, 3 * a + 1] + g[j, 3 * a + 1]) * d1
-                  + (g[i, 3 * a + 2] + g[j, 3 * a + 2]) * d2)
-            force[j, a] += fa
-            force[i, a] -= fa
-        ex, ey, ez = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2]
-        ss = spring[i] + spring[j]
-        if ss != 0.0:
-            force[j, 0] -= ss * ex
-            force[j, 1] -= ss * ey
-            force[j, 2] -= ss * ez
-            force[i, 0] += ss * ex
-            force[i, 1] += ss * ey
-            force[i, 2] += ss * ez
-        qs = q[i] + q[j]
-        if qs == 0.0:
-            continue
-        r = np.sqrt(ex * ex + ey * ey + ez * ez)
-        phi, dphi = _fade(r / r0[p])
-        if dphi == 0.0 or phi == 0.0:
-            continue  # (phi = 0 makes w = 0 and q = 0 at both ends)
-        c = qs * dphi / (phi * r0[p] * r)
-        force[j, 0] -= c * ex
-        force[j, 1] -= c * ey
-        force[j, 2] -= c * ez
-        force[i, 0] += c * ex
-        force[i, 1] += c * ey
-        force[i, 2] += c * ez
+    start, other, rest = bonds
+    nt = threads_for(start.shape[0] - 1, MIN_PARTICLES_PER_THREAD)
+    if nt == 1:
+        _bond_force_rows(0, start.shape[0] - 1, start, other, rest, x, x0, g, q, spring, force)
+    else:
+        _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, force)

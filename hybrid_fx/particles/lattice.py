@@ -10,9 +10,15 @@ regular lattice 2 h_p is then the corner-centre distance, so the eq 5 kernel (su
 is silent at rest (the next lattice neighbour is 2/sqrt(3) = 1.155 times further).
 
 Ownership follows DOLFINx: a rank owns the corner particles of its owned vertices and the
-centre particles of its owned cells, in that order. Each particle has a rank-independent
-``key`` (the input node index, or a cell offset plus the input cell index), used to find
-reference pairs across ranks and to order output.
+centre particles of its owned cells. Each particle has a rank-independent ``key`` (the input
+node index, or a cell offset plus the input cell index), used to find reference pairs across
+ranks and to order output.
+
+A rank's particles are numbered in Morton (Z-curve) order of their reference positions, so
+that neighbours in space are neighbours in memory: a centre sits beside its corners rather
+than half the array away (the pair and bond passes read both ends of every pair; on the
+bench lattice the mesh's own order, corners then centres, put a pair's ends a median of
+n/2 apart).
 """
 
 from __future__ import annotations
@@ -46,9 +52,9 @@ class ParticleSet:
         ref_rest: (n, 8) rest distances to those corners [cm] (0 for corners).
         material: Index into the scene's material list.
         body: Index of the body in the scene.
-        num_vertices_owned: The first this many particles are corner particles.
-        index_map: DOLFINx index map of the particles (owned corners, owned centres;
-            ghosts are the ghost vertices), for the distributed state vectors.
+        index_map: DOLFINx index map of the particles (the owned particles in their local
+            order; ghosts are the ghost vertices' corner particles), for the distributed
+            state vectors.
         cell_particles: (num_cells, 9) local particle indices of each owned cell's 8
             corners (DOLFINx vertex order; ghosts numbered after the owned particles, as in
             ``index_map``) and its centre.
@@ -67,7 +73,6 @@ class ParticleSet:
     ref_rest: npt.NDArray[np.float64]
     material: npt.NDArray[np.int32]
     body: npt.NDArray[np.int32]
-    num_vertices_owned: int
     index_map: IndexMap
     cell_particles: npt.NDArray[np.int32]
     cell_x0: npt.NDArray[np.float64]
@@ -92,16 +97,59 @@ def _reverse_add(vertex_map, values: np.ndarray) -> np.ndarray:
     return out if bs == 1 else out.reshape(n, bs)
 
 
-def _particle_index_map(comm: MPI.Comm, vertex_map, n_local: int):
-    """Index map over (owned vertices, owned cells) whose ghosts are the ghost vertices."""
+#: Bits per axis of the Morton code: three of them fill an unsigned 64-bit integer.
+_MORTON_BITS = 21
+
+
+def _spread_bits(q: npt.NDArray[np.uint64]) -> npt.NDArray[np.uint64]:
+    """Bit b of each q (b < 21) moved to bit 3b."""
+    q = q & np.uint64(0x1FFFFF)
+    for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF),
+                        (8, 0x100F00F00F00F00F), (4, 0x10C30C30C30C30C3),
+                        (2, 0x1249249249249249)):
+        q = (q | (q << np.uint64(shift))) & np.uint64(mask)
+    return q
+
+
+def morton_order(x: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+    """The permutation that sorts points (n, 3) [cm] along the Z-order curve of their box; local.
+
+    Points are quantised on a 2^21 grid over the longest side of their bounding box; ties
+    keep their given order.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo = x.min(axis=0)
+    span = float((x.max(axis=0) - lo).max())
+    scale = (2**_MORTON_BITS - 1) / span if span > 0.0 else 0.0
+    q = np.floor((x - lo) * scale).astype(np.uint64)
+    code = ((_spread_bits(q[:, 0]) << np.uint64(2)) | (_spread_bits(q[:, 1]) << np.uint64(1))
+            | _spread_bits(q[:, 2]))
+    return np.argsort(code, kind="stable")
+
+
+def _particle_index_map(comm: MPI.Comm, vertex_map, vertex_particle: npt.NDArray[np.int64],
+                        n_local: int):
+    """Index map over the owned particles whose ghosts are the ghost vertices' particles.
+
+    Args:
+        comm: The mesh's communicator.
+        vertex_map: The mesh's vertex index map.
+        vertex_particle: Local particle index of each owned vertex's corner particle.
+        n_local: Number of owned particles.
+    """
     import dolfinx.cpp.common
+    import dolfinx.la
 
     offsets = np.array(comm.allgather(n_local), dtype=np.int64)
-    p_start = np.concatenate([[0], np.cumsum(offsets)])
-    v_start = np.array(comm.allgather(vertex_map.local_range[0]), dtype=np.int64)
+    start = int(np.concatenate([[0], np.cumsum(offsets)])[comm.rank])
+    # Each owner tells the ranks that ghost its vertices where their corner particle went.
+    vec = dolfinx.la.vector(vertex_map, bs=1, dtype=np.int64)
+    vec.array[: vertex_map.size_local] = start + vertex_particle
+    vec.scatter_forward()
+    ghost_ids = np.array(vec.array[vertex_map.size_local:], dtype=np.int64)
     owners = vertex_map.owners.astype(np.int32)
-    ghosts = vertex_map.ghosts.astype(np.int64)
-    ghost_ids = p_start[owners] + (ghosts - v_start[owners])
     return dolfinx.cpp.common.IndexMap(comm, n_local, ghost_ids, owners, 0)
 
 
@@ -167,24 +215,30 @@ def build_particles(
     ref_rest = np.zeros((n, 8))
     ref_rest[nv_own:] = rest
     vbody = cell_body[v_cell]
-    # Vertex v -> particle: owned vertices keep their index; ghost vertices follow the
-    # owned particles, in the index map's ghost order (the vertex map's ghost order).
-    vertex_particle = np.where(c2v < nv_own, c2v, n + (c2v - nv_own))
-    cell_particles = np.column_stack([vertex_particle, nv_own + np.arange(nc)]).astype(np.int32)
+    x = np.vstack([xv[:nv_own], centre_x])
+    # Local numbering: Morton order of the reference positions (mesh order: vertices, cells).
+    order = morton_order(x)
+    new_index = np.empty(n, dtype=np.int64)
+    new_index[order] = np.arange(n)
+    # Vertex v -> particle: owned vertices through the new numbering; ghost vertices follow
+    # the owned particles, in the index map's ghost order (the vertex map's ghost order).
+    vertex_particle = np.where(c2v < nv_own, new_index[np.minimum(c2v, nv_own - 1)],
+                               n + (c2v - nv_own))
+    cell_particles = np.column_stack([vertex_particle, new_index[nv_own:]]).astype(np.int32)
     return ParticleSet(
-        x=np.ascontiguousarray(np.vstack([xv[:nv_own], centre_x])),
-        mass=np.concatenate([acc[:, 0], cell_mass / 2.0]),
-        rho0=np.concatenate([rho0_cell[v_cell], rho0_cell]),
-        h=np.concatenate([0.5 * acc[:, 2] / acc[:, 1], 0.5 * rest.mean(axis=1)]),
-        nhat=np.concatenate([acc[:, 1], np.full(nc, 8.0)]),
-        kind=np.concatenate([np.full(nv_own, CORNER), np.full(nc, CENTRE)]).astype(np.int32),
-        key=np.concatenate([vkey[:nv_own], ckey]),
-        ref_keys=ref_keys,
-        ref_rest=ref_rest,
-        material=np.concatenate([cell_mat[v_cell], cell_mat]).astype(np.int32),
-        body=np.concatenate([vbody, cell_body]).astype(np.int32),
-        num_vertices_owned=nv_own,
-        index_map=_particle_index_map(comm, vmap, n),
+        x=np.ascontiguousarray(x[order]),
+        mass=np.concatenate([acc[:, 0], cell_mass / 2.0])[order],
+        rho0=np.concatenate([rho0_cell[v_cell], rho0_cell])[order],
+        h=np.concatenate([0.5 * acc[:, 2] / acc[:, 1], 0.5 * rest.mean(axis=1)])[order],
+        nhat=np.concatenate([acc[:, 1], np.full(nc, 8.0)])[order],
+        kind=np.concatenate([np.full(nv_own, CORNER), np.full(nc, CENTRE)]
+                            ).astype(np.int32)[order],
+        key=np.concatenate([vkey[:nv_own], ckey])[order],
+        ref_keys=ref_keys[order],
+        ref_rest=ref_rest[order],
+        material=np.concatenate([cell_mat[v_cell], cell_mat]).astype(np.int32)[order],
+        body=np.concatenate([vbody, cell_body]).astype(np.int32)[order],
+        index_map=_particle_index_map(comm, vmap, new_index[:nv_own], n),
         cell_particles=cell_particles,
         cell_x0=corners,
         cell_body=np.asarray(cell_body, dtype=np.int32),

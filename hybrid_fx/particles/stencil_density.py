@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -24,6 +25,16 @@ from hybrid_fx.particles import affine_correction, deformation
 
 #: The density models that use a stencil.
 STENCIL_FORMS = ("deformation_gradient", "affine_corrected")
+
+
+@numba.njit(cache=True, parallel=True)
+def _scaled_products(a, m1, m2, out):
+    """out[i] = a_i m1_i m2_i, row-major (n, 9), for (n,) a and (n, 3, 3) m1, m2."""
+    for i in numba.prange(a.shape[0]):
+        for r in range(3):
+            for c in range(3):
+                out[i, 3 * r + c] = a[i] * (m1[i, r, 0] * m2[i, 0, c] + m1[i, r, 1] * m2[i, 1, c]
+                                            + m1[i, r, 2] * m2[i, 2, c])
 
 
 @dataclass
@@ -61,9 +72,10 @@ class StencilTerms:
     def factors(self, a: npt.NDArray[np.float64]
                 ) -> tuple[npt.NDArray[np.float64], ...]:
         """(a_ref, q, G (n, 9), spring) for the pair and bond kernels, given a = m P / rho^2."""
-        g = a[:, None, None] * np.matmul(self.gradient, self.a_inv)
+        g = np.empty((a.shape[0], 9))
+        _scaled_products(a, self.gradient, self.a_inv, g)
         a_ref = np.where(self.eq4_off, 0.0, a)
-        return a_ref, a * self.weight, g.reshape(-1, 9), a * self.spring
+        return a_ref, a * self.weight, g, a * self.spring
 
 
 class StencilDensity:
@@ -94,26 +106,25 @@ class StencilDensity:
                 r0: npt.NDArray[np.float64], xl: npt.NDArray[np.float64], *, size_local: int,
                 nhat: npt.NDArray[np.float64]) -> StencilDensity:
         """From the pair list at rest (every reference bond present) and local positions."""
-        a_sum = np.zeros((xl.shape[0], 3, 3))
-        count = np.zeros(xl.shape[0], dtype=np.int64)
-        deformation.bond_sums(pi, pj, r0, xl, xl, a_sum, count, np.ones(xl.shape[0]))
-        imbalance = deformation.stencil_imbalance(pi, pj, r0, xl)
         n = size_local
-        a_inv, usable = deformation.stencil_inverse(a_sum[:n], count[:n], nhat, imbalance[:n])
-        trace_a = np.trace(a_sum[:n], axis1=1, axis2=2).copy()
+        bonds = deformation.reference_bonds(pi, pj, r0, size_local=n)
+        a_sum = np.zeros((n, 3, 3))
+        count = np.zeros(n, dtype=np.int64)
+        deformation.bond_sums(bonds, xl, xl, a_sum, count, np.ones(n))
+        imbalance = deformation.stencil_imbalance(pi, pj, r0, xl)
+        a_inv, usable = deformation.stencil_inverse(a_sum, count, nhat, imbalance[:n])
+        trace_a = np.trace(a_sum, axis1=1, axis2=2).copy()
         return cls(form, a_inv, usable, trace_a)
 
-    def evaluate(self, pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
-                 r0: npt.NDArray[np.float64], xl: npt.NDArray[np.float64],
+    def evaluate(self, bonds: deformation.Bonds, xl: npt.NDArray[np.float64],
                  x0: npt.NDArray[np.float64], rho_kernel: npt.NDArray[np.float64], *,
                  nhat: npt.NDArray[np.float64], rho0_local: npt.NDArray[np.float64]
                  ) -> StencilTerms:
         """The owned particles' stencil density at local positions ``xl``.
 
         Args:
-            pi: First particle of each local pair.
-            pj: Second particle of each local pair.
-            r0: Reference rest distance of each pair [cm].
+            bonds: The owned particles' reference bonds in the current pair list
+                (:func:`hybrid_fx.particles.deformation.reference_bonds`).
             xl: Owned and halo positions [cm].
             x0: Owned and halo reference positions [cm].
             rho_kernel: The owned particles' eq 4 reference density [g/cm3].
@@ -122,11 +133,10 @@ class StencilDensity:
         """
         n = rho_kernel.shape[0]
         rho0 = np.ascontiguousarray(rho0_local[:n])
-        b = np.zeros((xl.shape[0], 3, 3))
-        count = np.zeros(xl.shape[0], dtype=np.int64)
-        w = np.ones(xl.shape[0])
-        deformation.bond_sums(pi, pj, r0, xl, x0, b, count, w)
-        b, count, w = b[:n], count[:n], w[:n]  # only the owned particles' stencils count here
+        b = np.zeros((n, 3, 3))
+        count = np.zeros(n, dtype=np.int64)
+        w = np.ones(n)
+        deformation.bond_sums(bonds, xl, x0, b, count, w)
         rho_kernel = np.ascontiguousarray(rho_kernel)
         f_inv_t = np.zeros((n, 3, 3))
         if self.form == "deformation_gradient":
@@ -144,7 +154,7 @@ class StencilDensity:
         affine_correction.affine_gradients(b, self.a_inv, self.usable, count, nhat, w, rho0, f,
                                            f_inv_t, rho_f, active)
         k, dk_df, resid = np.zeros(n), np.zeros((n, 3, 3)), np.zeros(n)
-        affine_correction.affine_kernel_sums(pi, pj, r0, xl, x0, f, active,
+        affine_correction.affine_kernel_sums(bonds, xl, x0, f, active,
                                              np.ascontiguousarray(rho0_local), nhat, k, dk_df,
                                              resid)
         correction, dcorr = np.zeros(n), np.zeros((n, 3, 3))

@@ -127,8 +127,9 @@ def test_a_non_finite_state_stops_with_a_diagnosis_naming_the_particle():
 def test_a_blow_up_names_the_first_non_finite_derived_field_before_it():
     # Given a finite state with one particle moved onto its nearest (reference) neighbour,
     # 1e-110 cm away, so that eq 4's (r0/r)^3 overflows, When it is evaluated, Then no error
-    # yet (the state is finite) but the model remembers which field went non-finite first;
-    # the later non-finite state's diagnosis quotes it.
+    # yet (the state is finite) but the model remembers which field went non-finite first
+    # (the density of the victim or of the neighbour it sits on: both overflow); the later
+    # non-finite state's diagnosis quotes it.
     from hybrid_fx.model import NumericalBlowUp
 
     comm = MPI.COMM_WORLD
@@ -143,9 +144,11 @@ def test_a_blow_up_names_the_first_non_finite_derived_field_before_it():
     d = np.linalg.norm(xs - mine, axis=1)
     d[d == 0] = np.inf
     y[here, :3] = xs[np.argmin(d)] + 1e-110
+    neighbour = int(keys[np.argmin(d)])
     model.rates(0.0, y)
     noted = comm.allreduce(model.first_bad_field, op=MPI.MAX)
-    assert f"of particle {victim} at t = 0 us" in noted
+    assert noted.startswith("density of particle ")
+    assert any(f"of particle {k} at t = 0 us" in noted for k in (victim, neighbour))
     y[here, 3] = np.inf
     with pytest.raises(NumericalBlowUp, match="first non-finite derived field: "):
         model.rates(0.1, y)

@@ -5,7 +5,7 @@ import pytest
 
 from hybrid_fx.particles import deformation, kernels
 from hybrid_fx.particles.stencil_density import StencilDensity
-from tests.unit.particles.test_deformation import _pairs, assert_forces_are_the_gradient
+from tests.unit.particles.test_deformation import _pairs, assert_forces_are_the_gradient, bonds
 from tests.unit.particles.test_kernels import BETA, RHO0, bcc_block
 
 
@@ -20,7 +20,8 @@ def density(b, x, pairs, sd):
     x = np.ascontiguousarray(x)
     rho_k, contact = b["rho0"].copy(), np.zeros(len(x))
     kernels.kernel_density(*pairs, x, b["rho0"], b["h"], b["nhat"], BETA, rho_k, contact)
-    return sd.evaluate(*pairs, x, b["x"], rho_k, nhat=b["nhat"], rho0_local=b["rho0"]), rho_k
+    return (sd.evaluate(bonds(pairs, len(x)), x, b["x"], rho_k, nhat=b["nhat"],
+                        rho0_local=b["rho0"]), rho_k)
 
 
 AFFINE = {
@@ -82,7 +83,8 @@ def _energy_and_forces(b, x, coef, pairs, sd):
     terms, _ = density(b, x, pairs, sd)
     a_ref, q, g, spring = terms.factors(coef)
     force = np.zeros((n, 3))
-    deformation.bond_forces(*pairs, x, b["x"], np.ascontiguousarray(g), q, spring, force)
+    deformation.bond_forces(bonds(pairs, n), x, b["x"], np.ascontiguousarray(g), q, spring,
+                            force)
     zeros = [np.zeros(n) for _ in range(4)]
     kernels.pair_forces(*pairs, x, np.zeros((n, 3)), b["rho0"], b["h"], b["nhat"], 0.0, coef,
                         a_ref, np.ones(n), np.ones(n), np.ones(n), np.ones(n), 0.0, 0.0, 0.0,
@@ -110,8 +112,8 @@ def test_forces_are_the_gradient_of_the_corrected_density_with_stretched_bonds()
     coef = rng.uniform(0.5, 1.5, len(x))
     terms = _energy_and_forces(b, x, coef, pairs, sd)[2]
     w = np.ones(len(x))
-    deformation.bond_sums(*pairs, np.ascontiguousarray(x), b["x"], np.zeros((len(x), 3, 3)),
-                          np.zeros(len(x), np.int64), w)
+    deformation.bond_sums(bonds(pairs, len(x)), np.ascontiguousarray(x), b["x"],
+                          np.zeros((len(x), 3, 3)), np.zeros(len(x), np.int64), w)
     faded = (w > 0) & (w < 1) & terms.active
     assert faded.any(), "no particle in the fade range"
     _assert_exact_forces(b, x, coef, pairs, sd, [corner, *np.flatnonzero(faded)[:3],
@@ -170,3 +172,41 @@ def test_the_correction_fades_with_the_stencils_non_affinity_and_forces_stay_exa
     np.testing.assert_array_equal(terms.rho_ref[gone], rho_k[gone])
     _assert_exact_forces(b, x, rng.uniform(0.5, 1.5, len(x)), pairs, sd,
                          [*np.flatnonzero(fading)[:4], *np.flatnonzero(gone)[:2]])
+
+
+def test_bond_passes_do_not_depend_on_the_thread_count():
+    # Given a compressed, jittered block with bonds in the fade range, When the bond sums
+    # and the correction's kernel sums (particle by particle) run on one thread and on
+    # numba's threads, Then they agree exactly; and the bond forces split over three
+    # per-thread sums agree with one sum to round-off.
+    import numba
+
+    from tests.conftest import one_and_three_threads
+
+    rng = np.random.default_rng(11)
+    b = bcc_block(3)
+    pairs, sd = stencil(b)
+    x = np.ascontiguousarray(b["x"] * np.array([0.9, 1.0, 0.75])
+                             + rng.normal(0, 2e-3, b["x"].shape))
+    x[13] += np.array([0.0, 0.0, 0.03])
+    n = len(x)
+    coef = rng.uniform(0.5, 1.5, n)
+    threads = numba.get_num_threads()
+    try:
+        runs = []
+        for nt in sorted({1, numba.config.NUMBA_NUM_THREADS}):
+            numba.set_num_threads(nt)
+            terms = density(b, x, pairs, sd)[0]
+            runs.append((terms.rho_ref, terms.gradient, terms.weight, terms.nonaffinity))
+    finally:
+        numba.set_num_threads(threads)
+    for p, q in zip(runs[0], runs[-1], strict=True):
+        np.testing.assert_array_equal(q, p)
+    _, q, g, spring = terms.factors(coef)
+    assert np.abs(g).sum() > 0 and np.abs(spring).sum() > 0
+    one, three = one_and_three_threads(
+        deformation._bond_force_rows, deformation._bond_force_threads, n,
+        (*bonds(pairs, n), x, b["x"], np.ascontiguousarray(g), q, spring),
+        lambda: (np.zeros((n, 3)),))
+    assert np.abs(one[0]).sum() > 0
+    np.testing.assert_allclose(three[0], one[0], rtol=1e-12, atol=1e-14 * np.abs(one[0]).max())

@@ -8,12 +8,17 @@ from hybrid_fx.particles.neighbours import neighbour_pairs
 from tests.unit.particles.test_kernels import BETA, RHO0, bcc_block
 
 
+def bonds(pairs, n):
+    """The reference bonds of a pair list whose n particles are all owned."""
+    return deformation.reference_bonds(*pairs, size_local=n)
+
+
 def _pairs(b):
     x0 = b["x"]
     pairs = neighbour_pairs(x0, cutoff=2.5 * b["h"].max(), num_owned=len(x0), kind=b["kind"],
                             key=b["key"], ref_keys=b["ref_keys"], ref_rest=b["ref_rest"])
     a_sum, count = np.zeros((len(x0), 3, 3)), np.zeros(len(x0), np.int64)
-    deformation.bond_sums(*pairs, x0, x0, a_sum, count, np.ones(len(x0)))
+    deformation.bond_sums(bonds(pairs, len(x0)), x0, x0, a_sum, count, np.ones(len(x0)))
     imbalance = deformation.stencil_imbalance(*pairs, x0)
     return pairs, *deformation.stencil_inverse(a_sum, count, b["nhat"], imbalance)
 
@@ -27,7 +32,7 @@ def gradient_density(b, x, pairs=None):
     kernels.kernel_density(*pairs, x, b["rho0"], b["h"], b["nhat"], BETA, rho_k, contact)
     bsum, count = np.zeros((n, 3, 3)), np.zeros(n, np.int64)
     w = np.ones(n)
-    deformation.bond_sums(*pairs, x, x0, bsum, count, w)
+    deformation.bond_sums(bonds(pairs, n), x, x0, bsum, count, w)
     rho_f, weighted, excess, f_inv_t = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3, 3))
     deformation.gradient_density(bsum, a_inv, usable, count, b["nhat"], w, b["rho0"], rho_k,
                                  rho_f, weighted, excess, f_inv_t)
@@ -116,8 +121,8 @@ def _energy_and_forces(b, x, coef, pairs):
     a_inv = pairs[1]
     g = ((coef * weighted)[:, None, None] * (f_inv_t @ a_inv)).reshape(n, 9)
     force = np.zeros((n, 3))
-    deformation.bond_forces(*pairs[0], np.ascontiguousarray(x), b["x"], g, coef * excess,
-                            np.zeros(n), force)
+    deformation.bond_forces(bonds(pairs[0], n), np.ascontiguousarray(x), b["x"], g,
+                            coef * excess, np.zeros(n), force)
     a_ref = np.where(rho_f > 0, 0.0, coef)
     zeros = [np.zeros(n) for _ in range(4)]
     kernels.pair_forces(*pairs[0], np.ascontiguousarray(x), np.zeros((n, 3)), b["rho0"], b["h"],
@@ -140,8 +145,8 @@ def test_forces_are_the_gradient_of_the_reference_density_with_stretched_bonds()
     coef = rng.uniform(0.5, 1.5, len(x))
     _, force, rho_f = _energy_and_forces(b, x, coef, pairs)
     w = np.ones(len(x))
-    deformation.bond_sums(*pairs[0], np.ascontiguousarray(x), b["x"], np.zeros((len(x), 3, 3)),
-                          np.zeros(len(x), np.int64), w)
+    deformation.bond_sums(bonds(pairs[0], len(x)), np.ascontiguousarray(x), b["x"],
+                          np.zeros((len(x), 3, 3)), np.zeros(len(x), np.int64), w)
     faded = (w > 0) & (w < 1) & (rho_f > 0)
     assert faded.any(), "no particle in the fade range"
     assert_forces_are_the_gradient(lambda y: _energy_and_forces(b, y, coef, pairs)[0], x, force,

@@ -7,7 +7,7 @@ import pytest
 from mpi4py import MPI
 
 from hybrid_fx.geometry.scene_mesh import scene_mesh
-from hybrid_fx.particles.lattice import CENTRE, CORNER, build_particles
+from hybrid_fx.particles.lattice import CENTRE, CORNER, build_particles, morton_order
 from hybrid_fx.scene import parse_scene
 
 
@@ -72,3 +72,31 @@ def test_radius_is_half_the_rest_distance_on_a_regular_plate(particles):
     sel = ps.body == 0
     edge = 0.127 / 2
     np.testing.assert_allclose(ps.h[sel], np.sqrt(3) / 4 * edge, rtol=0.03)
+
+
+def test_morton_order_keeps_every_aligned_block_of_a_grid_together():
+    # Given the 64 points of a 4 x 4 x 4 grid in shuffled order, When sorted along the
+    # Z-curve, Then each aligned 2 x 2 x 2 block is 8 consecutive points, and the blocks
+    # follow each other in the Z-order of the 2 x 2 x 2 grid of blocks.
+    grid = np.stack(np.meshgrid(*(np.arange(4.0),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    shuffled = grid[np.random.default_rng(3).permutation(64)]
+    ordered = shuffled[morton_order(shuffled)]
+    blocks = (ordered // 2).astype(int).reshape(8, 8, 3)
+    assert all(len({tuple(b) for b in block}) == 1 for block in blocks)
+    first = blocks[:, 0]
+    np.testing.assert_array_equal(first, [[a, b, c] for a in (0, 1) for b in (0, 1)
+                                          for c in (0, 1)])
+    assert morton_order(np.zeros((0, 3))).size == 0
+    np.testing.assert_array_equal(morton_order(np.ones((3, 3))), [0, 1, 2])  # ties keep order
+
+
+def test_a_centre_and_its_corners_are_close_in_memory(particles):
+    # Given the particles of a rank (numbered along the Z-curve), Then a centre particle's
+    # owned corners sit a median of under 5% of the rank's particles away in the local
+    # numbering (the mesh's order, corners then centres, put them about half of it away).
+    ps, _, _ = particles
+    index = {int(k): i for i, k in enumerate(ps.key)}
+    gaps = [abs(i - index[int(k)]) for i in np.flatnonzero(ps.kind == CENTRE)
+            for k in ps.ref_keys[i] if int(k) in index]
+    assert gaps
+    assert np.median(gaps) < 0.05 * ps.size_local
