@@ -256,11 +256,7 @@ class ParticleModel:
         diagnostics.check_finite(self.comm, t, y, self.particles, last_x=self._last_x,
                                  first_bad_field=self.first_bad_field)
         nb.update(x)
-        if self.comm.size > 1:
-            xv = nb.local(np.column_stack([x, v]))
-            xl, vl = np.ascontiguousarray(xv[:, :3]), np.ascontiguousarray(xv[:, 3:])
-        else:  # no halo: skip the copies
-            xl, vl = x, v
+        xl, vl = nb.local_columns((x, v))
         if nb.need_pairs:
             self._pairs(xl)
         mass_l, rho0_l, h_l, nhat_l, cv_l = nb.columns
@@ -281,21 +277,12 @@ class ParticleModel:
                    u, p, theta, c)
         a = m * p / rho_o**2
         if self.stencil is not None:
-            # The bond terms' factors G_i and q_i (0 where the stencil term does not count).
-            a_ref, q, g, spring = terms.factors(a)
-            act = nb.local(np.column_stack([a, c, theta, a_ref, q, spring, g]))
-        elif self.comm.size > 1:
-            act = nb.local(np.column_stack([a, c, theta]))
-        if self.density == "kernel" and self.comm.size == 1:
-            a_l, c_l, th_l = a, c, theta  # no halo: skip the copies
+            # The bond terms' factors a_ref, q_i, G_i and the fade's spring (0 where the
+            # stencil term does not count), to the halo with a, c and theta.
+            a_l, c_l, th_l, a_ref_l, q_l, g_l, spring_l = nb.local_columns(
+                (a, c, theta, *terms.factors(a)))
         else:
-            a_l, c_l, th_l = (np.ascontiguousarray(act[:, k]) for k in range(3))
-        if self.stencil is not None:
-            a_ref_l = np.ascontiguousarray(act[:, 3])
-            q_l = np.ascontiguousarray(act[:, 4])
-            spring_l = np.ascontiguousarray(act[:, 5])
-            g_l = np.ascontiguousarray(act[:, 6:15])
-        else:
+            a_l, c_l, th_l = nb.local_columns((a, c, theta))
             a_ref_l = a_l
         nl = xl.shape[0]
         force = np.zeros((nl, 3))

@@ -14,6 +14,8 @@ Collective methods are marked; the arrays themselves are local.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
@@ -119,6 +121,24 @@ class Neighbourhood:
         if self.comm.size == 1:
             return owned
         return np.concatenate([owned, self.halo.exchange(owned)])
+
+    def local_columns(self, columns: Sequence[npt.NDArray[np.float64]]
+                      ) -> list[npt.NDArray[np.float64]]:
+        """Each owned column, (n,) or (n, k), followed by its halo rows; collective.
+
+        One exchange carries them all; each comes back contiguous. On one rank the columns
+        are returned themselves (no halo, no copy).
+        """
+        if self.comm.size == 1:
+            return list(columns)
+        stacked = self.local(np.column_stack(columns))
+        out, k = [], 0
+        for c in columns:
+            width = 1 if c.ndim == 1 else c.shape[1]
+            block = stacked[:, k] if c.ndim == 1 else stacked[:, k:k + width]
+            out.append(np.ascontiguousarray(block))
+            k += width
+        return out
 
     def build_pairs(self, xl: npt.NDArray[np.float64]) -> None:
         """The pairs closer than reach plus skin at local positions ``xl``; local."""

@@ -48,7 +48,7 @@ from hybrid_fx.particles.kernels import REST_TOLERANCE
 NONAFFINE_FADE = (0.005, 0.02)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def affine_gradients(b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, active):
     """F_i = B_i A_i^-1, F_i^-T and rho0 / det F_i of each owned particle whose correction counts.
 
@@ -66,7 +66,7 @@ def affine_gradients(b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, 
         active: Out, whether the correction counts: usable, every bond present, w > 0 and
             det F > 0 (an inverted stencil keeps eq 4 alone).
     """
-    for i in range(rho_f.shape[0]):
+    for i in numba.prange(rho_f.shape[0]):
         rho_f[i] = 0.0
         active[i] = False
         if not usable[i] or count[i] != nhat[i] or w[i] <= 0.0:
@@ -157,7 +157,7 @@ def affine_kernel_sums(bonds, x, x0, f, active, rho0, nhat, k, dk_df, resid):
                                 x[j, 2] - x[i, 2], d0, d1, d2)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, b,
                       fade_start, fade_end, correction, dcorr, spring, eta):
     """The correction w_i psi_i e_i and its factors for the bond forces; local.
@@ -188,7 +188,7 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a,
             (in G_i, through dcorr's spring_i B_i).
         eta: Out, the non-affinity resid / tr A [-].
     """
-    for i in range(correction.shape[0]):
+    for i in numba.prange(correction.shape[0]):
         correction[i] = 0.0
         spring[i] = 0.0
         eta[i] = 0.0

@@ -305,7 +305,7 @@ def _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power):
             power[i] += buf[t, i]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def particle_step_bounds(h, rho0, rho, c, closing, damping, touching, wave, rate):
     """Each owned particle's wave and viscous-rate step bounds [us]; local.
 
@@ -320,7 +320,7 @@ def particle_step_bounds(h, rho0, rho, c, closing, damping, touching, wave, rate
     bounds it. Their minima are the global step's bounds; per particle they are what step
     bins would be assigned from.
     """
-    for i in range(wave.shape[0]):
+    for i in numba.prange(wave.shape[0]):
         ell = h[i] * (rho0[i] / rho[i]) ** (1.0 / 3.0)
         ceff = (c[i] if touching[i] > 0.0 else 0.0) + CLOSING_WEIGHT * closing[i]
         wave[i] = ell / ceff if ceff > 0.0 else np.inf

@@ -61,14 +61,14 @@ def velocities(y, mass, v):
     return worst
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def kick(y, rates, duration, mass, v_mid):
     """y[:, 3:] += duration * rates[:, 3:] in place, and the kick's midpoint velocities.
 
     ``v_mid`` (n, 3) [cm/us] receives (p_before + p_after) / 2m, the velocities at which
     the kick's forces do exactly the kinetic-energy change it makes.
     """
-    for i in range(y.shape[0]):
+    for i in numba.prange(y.shape[0]):
         for c in range(3):
             before = y[i, 3 + c]
             after = before + duration * rates[i, 3 + c]
@@ -78,7 +78,7 @@ def kick(y, rates, duration, mass, v_mid):
             y[i, c] += duration * rates[i, c]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def drift_and_predict(y, rates, dt, mass, predicted):
     """Drift y (c += dt p / m); ``predicted`` = y with p and X half-kicked by ``rates``.
 
@@ -86,7 +86,7 @@ def drift_and_predict(y, rates, dt, mass, predicted):
     momenta and entropies of a further half kick (dt / 2) with the old rates.
     """
     half = 0.5 * dt
-    for i in range(y.shape[0]):
+    for i in numba.prange(y.shape[0]):
         for c in range(3):
             y[i, c] += dt * y[i, 3 + c] / mass[i]
             predicted[i, c] = y[i, c]
@@ -94,15 +94,15 @@ def drift_and_predict(y, rates, dt, mass, predicted):
             predicted[i, c] = y[i, c] + half * rates[i, c]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def add_force_change(r, new, old):
     """r[:, 3:6] += new - old for rates r (n, block) and forces new, old (n, 3); in place."""
-    for i in range(r.shape[0]):
+    for i in numba.prange(r.shape[0]):
         for c in range(3):
             r[i, 3 + c] += new[i, c] - old[i, c]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def pack_rates(v, force, diss, heat, mass, cv, theta, y, x_min, out, theta_s):
     """The rates (n, 7) of eq 31 from an evaluation's per-particle sums; in place.
 
@@ -110,7 +110,7 @@ def pack_rates(v, force, diss, heat, mass, cv, theta, y, x_min, out, theta_s):
     out[:, 6] = (diss - heat) / (m c_v theta_s), the entropy variable's rate, with the
     temperature per unit X theta_s = theta / max(X, x_min) (X = y[:, 6]), also written.
     """
-    for i in range(out.shape[0]):
+    for i in numba.prange(out.shape[0]):
         for c in range(3):
             out[i, c] = v[i, c]
             out[i, 3 + c] = force[i, c]
