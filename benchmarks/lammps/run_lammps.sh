@@ -39,8 +39,12 @@ done
 
 # 1. the venv: the wheel wants CPython 3.8+; prefer 3.12
 if [ ! -x "$VENV/bin/lmp" ]; then
-  PY="$(command -v python3.12 || ls "$HOME"/.pyenv/versions/3.12*/bin/python3 2>/dev/null | head -1 || true)"
-  PY="${PY:-python3}"
+  # (a pyenv shim can be on PATH for a version that is not selected: try each candidate)
+  PY=""
+  for c in "$(command -v python3.12 || true)" "$HOME"/.pyenv/versions/3.12*/bin/python3 python3; do
+    if [ -n "$c" ] && "$c" -c 'import sys' 2>/dev/null; then PY="$c"; break; fi
+  done
+  [ -n "$PY" ] || { echo "run_lammps.sh: no working python3 found" >&2; exit 1; }
   "$PY" -m venv "$VENV"
   "$VENV/bin/pip" install --quiet "lammps[mpi]==$LAMMPS_VERSION"
 fi
