@@ -12,7 +12,7 @@ import argparse
 from mpi4py import MPI
 
 import hybrid_fx  # noqa: F401  (sets up the DOLFINx wheel before dolfinx/petsc4py)
-from hybrid_fx.scene import DENSITY_MODELS
+from hybrid_fx.scene import DENSITY_MODELS, Numerics
 from hybrid_fx.verification.planar import WIDTH, measure
 
 
@@ -20,8 +20,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=2.0, help="impact speed [km/s]")
     ap.add_argument("--cell-size", type=float, default=0.05, help="hex edge [cm]")
-    ap.add_argument("--width", type=float, default=WIDTH, help="plate lateral size [cm]")
-    ap.add_argument("--cfl", type=float, default=None, help="Courant number (default: 0.3)")
+    ap.add_argument("--width", type=float, default=WIDTH,
+                    help=f"plate lateral size [cm] (default {WIDTH:g}; hybrid-fx verify uses 1.6)")
+    ap.add_argument("--cfl", type=float, default=None,
+                    help=f"Courant number (default: the scene default, {Numerics().cfl:g})")
     ap.add_argument("--density", choices=list(DENSITY_MODELS), default=None,
                     help="reference-density model (default: the scene default, affine_corrected)")
     args = ap.parse_args()
