@@ -191,10 +191,12 @@ def test_bond_passes_do_not_depend_on_the_thread_count():
     x[13] += np.array([0.0, 0.0, 0.03])
     n = len(x)
     coef = rng.uniform(0.5, 1.5, n)
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one numba thread: nothing to compare the one-thread sums with")
     threads = numba.get_num_threads()
     try:
         runs = []
-        for nt in sorted({1, numba.config.NUMBA_NUM_THREADS}):
+        for nt in (1, numba.config.NUMBA_NUM_THREADS):
             numba.set_num_threads(nt)
             terms = density(b, x, pairs, sd)[0]
             runs.append((terms.rho_ref, terms.gradient, terms.weight, terms.nonaffinity))
