@@ -35,6 +35,7 @@ from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.particles.stencil_density import STENCIL_FORMS, StencilDensity
 from hybrid_fx.scene import DENSITY_MODELS, VISCOSITY_UPDATES
 from hybrid_fx.step_bounds import StepBounds
+from hybrid_fx.threads import zeros
 
 log = logging.getLogger(__name__)
 
@@ -285,9 +286,9 @@ class ParticleModel:
             a_l, c_l, th_l = nb.local_columns((a, c, theta))
             a_ref_l = a_l
         nl = xl.shape[0]
-        force = np.zeros((nl, 3))
+        force = zeros((nl, 3))
         diss, heat, closing, damping, touching = (np.zeros(nl) for _ in range(5))
-        visc_coef = np.zeros(nb.pi.shape[0])
+        visc_coef = np.empty(nb.pi.shape[0])  # (every pair's is written)
         d = self.dissipation
         kernels.pair_forces(nb.pi, nb.pj, nb.r0, xl, vl, rho0_l, h_l, nhat_l, KERNEL_BETA,
                             a_l, a_ref_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic,

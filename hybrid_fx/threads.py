@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 
 import numba
+import numpy as np
 
 
 def available_cores() -> int:
@@ -33,3 +34,27 @@ def threads_for(count: int, min_per_thread: int) -> int:
 def chunk(m, t, nt):
     """The range [lo, hi) of thread t of nt over m items."""
     return m * t // nt, m * (t + 1) // nt
+
+
+#: Entries below which :func:`zeros` leaves the filling to numpy on one thread.
+MIN_ENTRIES_TO_FILL_ON_THREADS = 200_000
+
+
+@numba.njit(cache=True, parallel=True)
+def _fill_zero(flat):
+    for k in numba.prange(flat.shape[0]):
+        flat[k] = 0.0
+
+
+def zeros(shape: int | tuple[int, ...]) -> np.ndarray:
+    """``np.zeros(shape)`` (float64), a large one filled on numba's threads.
+
+    A large array the allocator reuses from its heap is zeroed by one memset; in the
+    evaluation's sums that serial fill was a measurable part of a threaded step.
+    """
+    out = np.empty(shape)
+    if out.size < MIN_ENTRIES_TO_FILL_ON_THREADS or numba.get_num_threads() == 1:
+        out.fill(0.0)
+    else:
+        _fill_zero(out.reshape(-1))
+    return out

@@ -16,12 +16,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-import numba
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
 from hybrid_fx.elements import damage as dmg
+from hybrid_fx.elements import incidence
 from hybrid_fx.elements.hexahedron import reference_gradients, shear_kernel
 from hybrid_fx.elements.plasticity import (
     effective_plastic_strain_increment,
@@ -37,57 +37,7 @@ from hybrid_fx.elements.pyramid import (
 from hybrid_fx.geometry.mesh import hex_volumes
 from hybrid_fx.materials import DamageLaw, Material
 from hybrid_fx.particles.lattice import ParticleSet
-
-
-@numba.njit(cache=True)
-def _gather_corners(xg, conn, x, xc):
-    """x[e, k] = xg[conn[e, k]] for the 8 corners, xc[e] = xg[conn[e, 8]]; local."""
-    for e in range(conn.shape[0]):
-        for k in range(8):
-            for c in range(3):
-                x[e, k, c] = xg[conn[e, k], c]
-        for c in range(3):
-            xc[e, c] = xg[conn[e, 8], c]
-
-
-@numba.njit(cache=True)
-def _scatter_scaled(conn, f_shear, f_tension, fcentre, keep2, keep1, share, out):
-    """Element forces and shares onto the particle rows of out (m, 4); local.
-
-    out[corner, :3] += keep2 f_shear + keep1 f_tension, out[centre, :3] += keep1 fcentre: the
-    element forces after a damage increment at fixed positions (U2 scales by keep2 and U1 by
-    keep1, so their gradients do too). out[p, 3] += share[e] for each of the element's 9
-    particles, in element order (as ``np.bincount`` sums), unless share is empty.
-    """
-    for e in range(conn.shape[0]):
-        for k in range(8):
-            for c in range(3):
-                out[conn[e, k], c] += keep2[e] * f_shear[e, k, c] + keep1[e] * f_tension[e, k, c]
-        for c in range(3):
-            out[conn[e, 8], c] += keep1[e] * fcentre[e, c]
-    for e in range(share.shape[0]):  # none when share is empty
-        for k in range(9):
-            out[conn[e, k], 3] += share[e]
-
-
-@numba.njit(cache=True)
-def _element_means(conn, values, out):
-    """out[e] = mean of values over the element's 9 particles; local."""
-    for e in range(conn.shape[0]):
-        s = 0.0
-        for k in range(9):
-            s += values[conn[e, k]]
-        out[e] = s / 9.0
-
-
-@numba.njit(cache=True)
-def _node_max(conn, values, keep, out):
-    """out[k, 0] = max(out[k, 0], values[e]) over the kept elements e with node k; in place."""
-    for e in range(conn.shape[0]):
-        if keep[e]:
-            for k in range(conn.shape[1]):
-                if values[e] > out[conn[e, k], 0]:
-                    out[conn[e, k], 0] = values[e]
+from hybrid_fx.threads import zeros
 
 
 def _steps(*, history_max, threshold, n_f, damage):
@@ -261,13 +211,13 @@ class ElementTerms:
         if not hasattr(self, "_buf"):
             self._buf = {"x": np.empty((n, 8, 3)), "xc": np.empty((n, 3))}
         x, xc = self._buf["x"], self._buf["xc"]
-        _gather_corners(np.ascontiguousarray(xg), self.conn, x, xc)
+        incidence.gather_corners(np.ascontiguousarray(xg), self.conn, x, xc)
         st = self.state
         active = st.active
-        e2, f, S, F = np.zeros(n), np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
+        e2, f, S, F = np.zeros(n), zeros((n, 8, 3)), zeros((n, 3, 3)), zeros((n, 3, 3))
         shear_kernel(x, self.B, self.V0, self.mu, st.d, st.Ep, active, e2, f, S, F)
         e1, fc, J = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 6))
-        ft = np.zeros((n, 8, 3))
+        ft = zeros((n, 8, 3))
         tension_kernel(x, xc, self.V0p, self.kappa, st.D, active, e1, ft, fc, J)
         return e1, e2, f, ft, fc, S, J
 
@@ -290,7 +240,8 @@ class ElementTerms:
         self.energy_local = float(e1.sum() + e2.sum())
         local = np.zeros((self._local_rows, 4))
         ones = np.ones(self.size_local)
-        _scatter_scaled(self.conn, f_shear, f_tension, fcentre, ones, ones, np.empty(0), local)
+        incidence.scatter_scaled(self.conn, f_shear, f_tension, fcentre, ones, ones,
+                                 np.empty(0), local)
         return self._reverse_add(local)[:, :3]
 
     def _same_positions(self, x: npt.NDArray[np.float64], kept: tuple | None) -> bool:
@@ -376,7 +327,7 @@ class ElementTerms:
         thg = self._ghosted(np.repeat(theta[:, None], 3, axis=1))[:, 0]
         e1, e2_before, f_shear, f_tension, fcentre, S, J = kin
         theta_e = np.empty(self.size_local)
-        _element_means(self.conn, np.ascontiguousarray(thg), theta_e)
+        incidence.element_means(self.conn, np.ascontiguousarray(thg), theta_e)
         self.temperature = theta_e
         st.theta_h = np.maximum(st.theta_h, np.clip(theta_e / p["melt_temperature"], 0, 1))
         rate = (self.strain_rate(x, v) if self.rate_dependent and v is not None
@@ -443,7 +394,8 @@ class ElementTerms:
         # The forces at x with the new state, for the next step's first evaluation: U2 and
         # U1 scale by keep2 and keep1, and the flowing elements' shear was recomputed.
         local = np.zeros((self._local_rows, 4))
-        _scatter_scaled(self.conn, f_shear, f_tension, fcentre, keep2, keep1, share, local)
+        incidence.scatter_scaled(self.conn, f_shear, f_tension, fcentre, keep2, keep1,
+                                 share, local)
         summed = self._reverse_add(local)
         self._cached = (x.copy(), np.ascontiguousarray(summed[:, :3]),
                         float((keep2 * e2).sum() + (keep1 * e1).sum()))
@@ -519,6 +471,6 @@ class ElementTerms:
         """
         st = self.state
         local = np.zeros((self._local_rows, 4))
-        _node_max(self.conn, np.ascontiguousarray(4.0 / 3.0 * self.mu * (1.0 - st.d)),
-                  st.active, local)
+        incidence.node_max(self.conn, np.ascontiguousarray(4.0 / 3.0 * self.mu * (1.0 - st.d)),
+                           st.active, local)
         return self._reverse_add(local, largest=True)[:, 0] / self.particles.rho0

@@ -326,8 +326,9 @@ def _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, force):
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, force):
     n = start.shape[0] - 1
-    buf = np.zeros((nt, force.shape[0], 3))  # bonds push both ends: one sum per thread
+    buf = np.empty((nt, force.shape[0], 3))  # bonds push both ends: one sum per thread
     for t in numba.prange(nt):
+        buf[t] = 0.0
         lo, hi = chunk(n, t, nt)
         _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, buf[t])
     for i in numba.prange(force.shape[0]):

@@ -93,8 +93,9 @@ def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
 def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
     m = pi.shape[0]
     n = rho.shape[0]
-    buf = np.zeros((nt, 2, n))  # one set of sums per thread: pairs scatter to i and j
+    buf = np.empty((nt, 2, n))  # one set of sums per thread: pairs scatter to i and j
     for t in numba.prange(nt):
+        buf[t] = 0.0  # each thread zeroes (and first touches) its own sums
         lo, hi = chunk(m, t, nt)
         _density_range(lo, hi, pi, pj, r0, x, rho0, h, nhat, beta, buf[t, 0], buf[t, 1])
     for i in numba.prange(n):
@@ -110,6 +111,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass,
     """:func:`pair_forces` over the pairs [lo, hi); local."""
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
+        visc_coef[p] = 0.0
         ex, ey, ez, r = _separation(x, i, j)
         if r == 0.0:
             continue  # coincident particles: no line of centres, the pair force vanishes
@@ -205,8 +207,8 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
         closing: (n,) max approach speed over the neighbours within ``reach`` [cm/us].
         damping: (n,) accumulates the viscous rate sum_j coef_ij / m_i [1/us]; an explicit
             step must stay below its inverse.
-        visc_coef: (pairs,) zeros in; receives each viscous pair's coefficient coef_ij
-            [g/us], for :func:`viscous_work`.
+        visc_coef: (pairs,) receives each pair's viscous coefficient coef_ij [g/us], 0
+            where the pair is not viscous, for :func:`viscous_work` (written, not added).
         touching: (n,) zeros in; set to 1 for each particle with a pair that carries a
             force (a compressed reference pair, or a contact pair within eq 5's support):
             only such a particle's sound speed bounds its step
@@ -234,9 +236,11 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c
                     dissipation, heat, closing, damping, visc_coef, touching):
     m = pi.shape[0]
     n = force.shape[0]
-    fbuf = np.zeros((nt, n, 3))
-    sbuf = np.zeros((nt, 5, n))  # dissipation, heat, closing, damping, touching
+    fbuf = np.empty((nt, n, 3))
+    sbuf = np.empty((nt, 5, n))  # dissipation, heat, closing, damping, touching
     for t in numba.prange(nt):
+        fbuf[t] = 0.0
+        sbuf[t] = 0.0
         lo, hi = chunk(m, t, nt)
         _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
                       cv, visc_linear, visc_quadratic, conduction, reach, visc_force, fbuf[t],
@@ -296,8 +300,9 @@ def viscous_work(pi, pj, visc_coef, v_force, v_mid, power):
 def _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power):
     m = pi.shape[0]
     n = power.shape[0]
-    buf = np.zeros((nt, n))
+    buf = np.empty((nt, n))
     for t in numba.prange(nt):
+        buf[t] = 0.0
         lo, hi = chunk(m, t, nt)
         _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, buf[t])
     for i in numba.prange(n):

@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hybrid_fx.particles import affine_correction, deformation
+from hybrid_fx.threads import zeros
 
 #: The density models that use a stencil.
 STENCIL_FORMS = ("deformation_gradient", "affine_corrected")
@@ -133,12 +134,12 @@ class StencilDensity:
         """
         n = rho_kernel.shape[0]
         rho0 = np.ascontiguousarray(rho0_local[:n])
-        b = np.zeros((n, 3, 3))
+        b = zeros((n, 3, 3))
         count = np.zeros(n, dtype=np.int64)
         w = np.ones(n)
         deformation.bond_sums(bonds, xl, x0, b, count, w)
         rho_kernel = np.ascontiguousarray(rho_kernel)
-        f_inv_t = np.zeros((n, 3, 3))
+        f_inv_t = zeros((n, 3, 3))
         if self.form == "deformation_gradient":
             rho_eff, weighted, excess = np.zeros(n), np.zeros(n), np.zeros(n)
             deformation.gradient_density(b, self.a_inv, self.usable, count, nhat, w, rho0,
@@ -149,15 +150,15 @@ class StencilDensity:
                                 np.zeros(n))
         # Affine-corrected eq 4 of the owned particles; the halo's own ranks find theirs, and
         # their bond forces arrive through G and q on the halo.
-        f = np.zeros((n, 3, 3))
+        f = zeros((n, 3, 3))
         rho_f, active = np.zeros(n), np.zeros(n, dtype=np.bool_)
         affine_correction.affine_gradients(b, self.a_inv, self.usable, count, nhat, w, rho0, f,
                                            f_inv_t, rho_f, active)
-        k, dk_df, resid = np.zeros(n), np.zeros((n, 3, 3)), np.zeros(n)
+        k, dk_df, resid = np.zeros(n), zeros((n, 3, 3)), np.zeros(n)
         affine_correction.affine_kernel_sums(bonds, xl, x0, f, active,
                                              np.ascontiguousarray(rho0_local), nhat, k, dk_df,
                                              resid)
-        correction, dcorr = np.zeros(n), np.zeros((n, 3, 3))
+        correction, dcorr = np.zeros(n), zeros((n, 3, 3))
         spring, eta = np.zeros(n), np.zeros(n)
         affine_correction.affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid,
                                             self.trace_a, b, *self.nonaffine_fade, correction,

@@ -63,9 +63,11 @@ def _relax_range(lo, hi, pi, pj, coef, damping, duration, v, impulse, heat):
 def _relax_threads(nt, pi, pj, coef, damping, duration, v, impulse, heat):
     m = pi.shape[0]
     n = heat.shape[0]
-    ibuf = np.zeros((nt, n, 3))
-    hbuf = np.zeros((nt, n))
+    ibuf = np.empty((nt, n, 3))
+    hbuf = np.empty((nt, n))
     for t in numba.prange(nt):
+        ibuf[t] = 0.0
+        hbuf[t] = 0.0
         lo, hi = chunk(m, t, nt)
         _relax_range(lo, hi, pi, pj, coef, damping, duration, v, ibuf[t], hbuf[t])
     for i in numba.prange(n):
