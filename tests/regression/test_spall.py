@@ -1,27 +1,43 @@
-"""Spall at the analytic threshold: a symmetric impact inside one plate (issue 3).
+"""Spall at the analytic threshold: a symmetric impact inside one plate (issues 3 and 12).
 
 The upper third of a 0.6 cm aluminium plate moves down at V: the releases from both free
-faces meet 0.2 cm above the lower face and put it in tension rho0 Us up (up = V/2), which
-passes aluminium's 1.2 GPa spall stress above V = 165 m/s. Elements must fail just above
-that speed and not just below it (:func:`hybrid_fx.verification.problems.spall`; 0.5 mm
-cells, 1.6 cm wide, to 1.3 us). Measured on one rank: 150 m/s, peak tension 0.98 GPa
-against 1.11 analytic (-12%), no failure; 200 m/s (1.49 GPa analytic), 100 elements failed.
+faces meet 0.2 cm above the lower face and put it in tension rho0 Us up (up = V/2, Us =
+c0 + s up), which passes aluminium's 1.2 GPa spall stress above V = 161.6 m/s. Elements
+must fail within 15% of that speed (issue 12): not at 155 m/s, and at 180 m/s
+(:func:`hybrid_fx.verification.problems.spall`; 0.5 mm cells, 1.6 cm wide, to 1.3 us).
+Measured on one rank (2026-12-17): 150 and 160 m/s, no failure; 167 m/s, none (peak column
+tension 1.10 GPa against 1.24 analytic, -11%); 175 m/s, 36 elements failed; 185 m/s, 88: the
+method's threshold lies between 167 and 175 m/s, +3% to +8% of the analytic one.
 """
 
+import numpy as np
 import pytest
 from mpi4py import MPI
 
+from hybrid_fx.materials import ALUMINIUM
 from hybrid_fx.verification.problems import spall
 
-SPALL_STRESS = 0.012  # aluminium, Appendix B [Mbar]
+SPALL_STRESS = ALUMINIUM.spall_stress  # Appendix B [Mbar]
 
 
-@pytest.mark.parametrize("speed", [150.0, 200.0])
-def test_plate_spalls_above_the_spall_stress_and_not_below(speed):
+def analytic_threshold_m_s() -> float:
+    """V with rho0 (c0 + s V/2) V/2 = the spall stress [m/s] (acoustic 1-D release)."""
+    c0, s, rho0 = ALUMINIUM.bulk_sound_speed, ALUMINIUM.hugoniot_slope, ALUMINIUM.density
+    up = (-c0 + np.sqrt(c0 * c0 + 4.0 * s * SPALL_STRESS / rho0)) / (2.0 * s)
+    return 2.0 * up * 1e4
+
+
+def test_the_analytic_threshold_is_aluminiums():
+    assert SPALL_STRESS == pytest.approx(0.012)
+    assert analytic_threshold_m_s() == pytest.approx(161.6, abs=0.1)
+
+
+@pytest.mark.parametrize("speed", [155.0, 180.0])
+def test_plate_spalls_within_15_percent_of_the_analytic_threshold(speed):
+    threshold = analytic_threshold_m_s()
+    assert 0.85 * threshold < 155.0 < threshold < 180.0 < 1.15 * threshold
     r = spall(MPI.COMM_WORLD, 0.05, speed_m_s=speed)
-    above = r["analytic"] > SPALL_STRESS
-    assert above == (speed == 200.0)  # the analytic threshold (165 m/s) lies between
-    assert (r["failed_elements"] > 0) == above
-    if not above:
+    assert (r["failed_elements"] > 0) == (speed > threshold)
+    if speed < threshold:
         # Nothing failed: the column's peak tension is the method's, within 20% of 1-D.
         assert abs(r["errors"]["tension"]) < 0.2
