@@ -85,18 +85,24 @@ class ParticleModel:
             forces and heating in the rates (an explicit term with its step bound); "kick"
             leaves them out, for the kicks to apply as a limited relaxation
             (:meth:`viscous_relaxation`).
+        contact_stiffening: gamma of the stiffened eq 5 kernel [-] (0: eq 5 as printed;
+            :func:`hybrid_fx.particles.kernels.contact_shape`).
     """
 
     def __init__(self, comm: MPI.Comm, particles: ParticleSet, materials: list[Material], *,
                  dissipation: Dissipation, strength: bool = True, density: str = "affine_corrected",
-                 viscosity_update: str = "rates"):
+                 viscosity_update: str = "rates", contact_stiffening: float = 0.0):
         if density not in DENSITY_MODELS:
             raise ValueError(f"density must be one of {DENSITY_MODELS}, got {density!r}")
         if viscosity_update not in VISCOSITY_UPDATES:
             raise ValueError(f"viscosity_update must be one of {VISCOSITY_UPDATES}, "
                              f"got {viscosity_update!r}")
+        if not contact_stiffening >= 0.0:
+            raise ValueError(f"contact_stiffening must be >= 0, got {contact_stiffening!r}")
         self.density = density
         self.viscosity_update = viscosity_update
+        #: gamma of the stiffened eq 5 kernel [-] (0: eq 5 as printed).
+        self.contact_stiffening = float(contact_stiffening)
         #: The first non-finite derived field seen (text for the blow-up diagnosis), or "".
         self.first_bad_field = ""
         self._last_x: npt.NDArray[np.float64] | None = None  # positions at the last evaluation
@@ -263,7 +269,7 @@ class ParticleModel:
         mass_l, rho0_l, h_l, nhat_l, cv_l = nb.columns
         rho_ref, rho_contact = rho0_l.copy(), np.zeros(xl.shape[0])
         kernels.kernel_density(nb.pi, nb.pj, nb.r0, xl, rho0_l, h_l, nhat_l, KERNEL_BETA,
-                               rho_ref, rho_contact)
+                               rho_ref, rho_contact, stiffening=self.contact_stiffening)
         if self.stencil is not None:
             assert self._bonds is not None  # (made with the pairs)
             terms = self.stencil.evaluate(self._bonds, xl, nb.x0, rho_ref[:n],
@@ -294,7 +300,8 @@ class ParticleModel:
                             a_l, a_ref_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic,
                             d.conduction, nb.kernel_reach, force, diss, heat, closing,
                             damping, visc_coef, touching,
-                            viscous_force=self.viscosity_update == "rates")
+                            viscous_force=self.viscosity_update == "rates",
+                            stiffening=self.contact_stiffening)
         if self.stencil is not None:
             deformation.bond_forces(self._bonds, xl, nb.x0, g_l, q_l, spring_l, force)
         if self.elements is not None:

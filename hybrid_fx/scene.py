@@ -87,6 +87,9 @@ class Numerics:
         viscosity_linear: Linear numerical viscosity coefficient (eq 27, C0 term) [-].
         viscosity_quadratic: Quadratic numerical viscosity coefficient (C1 term) [-].
         conduction: Numerical conduction coefficient (eq 30) [-].
+        contact_stiffening: gamma of the stiffened eq 5 kernel, g(q) = (1 - q)
+            + gamma (1/q - 1)^2 / 2 at q = r / 2h [-] (0, the default: eq 5 as printed;
+            :func:`hybrid_fx.particles.kernels.contact_shape`, docs/method.md).
         max_steps: Upper bound on steps; the run stops with an error when reached.
         energy_alarm: Relative drift of the total energy at which the run stops as diverged
             (checked every 100 steps; 0 turns the check off) [-].
@@ -107,6 +110,7 @@ class Numerics:
     viscosity_linear: float = 0.5
     viscosity_quadratic: float = 1.0
     conduction: float = 0.1
+    contact_stiffening: float = 0.0
     max_steps: int = 1_000_000
     energy_alarm: float = 0.25
     density: str = "affine_corrected"

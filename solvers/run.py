@@ -50,6 +50,8 @@ class Simulation:
             "affine_corrected":
                 "density eq 4 corrected to rho0/det F under affine strain + contact eq 5",
         }[self.model.density]
+        if self.model.contact_stiffening > 0:
+            density += f", eq 5 stiffened (gamma = {self.model.contact_stiffening:g})"
         terms = [density, "particle pressure forces dU0/dc", *eos]
         d = self.model.dissipation
         if d.linear > 0 or d.quadratic > 0:
@@ -83,7 +85,8 @@ def set_up(comm: MPI.Comm, scene: Scene, *, petsc_options: dict[str, str] | None
     model = ParticleModel(comm, particles, [scene.materials[n] for n in names],
                           dissipation=Dissipation(num.viscosity_linear,
                                                   num.viscosity_quadratic, num.conduction),
-                          density=num.density, viscosity_update=num.viscosity_update)
+                          density=num.density, viscosity_update=num.viscosity_update,
+                          contact_stiffening=num.contact_stiffening)
     velocities = np.array([b.velocity.vector for b in scene.bodies])[particles.body]
     y0 = model.initial_state(velocities)
     integ = Integrator(comm, model, y0, scheme=num.scheme, cfl=num.cfl,

@@ -53,8 +53,22 @@ def _separation(x, i, j):
     return dx, dy, dz, np.sqrt(dx * dx + dy * dy + dz * dz)
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def contact_shape(q, stiffening):
+    """Eq 5's kernel g(q) at q = r / 2h and dg/dq, stiffened by gamma = ``stiffening``.
+
+    g(q) = (1 - q) + gamma (1/q - 1)^2 / 2: the report's linear kernel (gamma = 0) plus a
+    term that starts with zero slope at first touch (q = 1) and grows without bound as the
+    pair closes, so that the contact force rises with the overlap as the reference bonds'
+    do (docs/method.md, "A contact that holds").
+    """
+    t = 1.0 / q - 1.0
+    return (1.0 - q) + 0.5 * stiffening * t * t, -1.0 - stiffening * t / (q * q)
+
+
 @numba.njit(cache=True, error_model="numpy")
-def _density_range(lo, hi, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
+def _density_range(lo, hi, pi, pj, r0, x, rho0, h, nhat, beta, stiffening, rho,
+                   rho_contact):
     """:func:`kernel_density` over the pairs [lo, hi); local."""
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
@@ -67,12 +81,15 @@ def _density_range(lo, hi, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact)
                 rho[j] += rho0[i] * w / nhat[j]
         elif r0[p] == 0.0:
             if r < 2.0 * h[j]:
-                rho_contact[i] += rho0[j] * beta * (1.0 - r / (2.0 * h[j]))
+                g, _ = contact_shape(r / (2.0 * h[j]), stiffening)
+                rho_contact[i] += rho0[j] * beta * g
             if r < 2.0 * h[i]:
-                rho_contact[j] += rho0[i] * beta * (1.0 - r / (2.0 * h[i]))
+                g, _ = contact_shape(r / (2.0 * h[i]), stiffening)
+                rho_contact[j] += rho0[i] * beta * g
 
 
-def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
+def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact, *,
+                   stiffening=0.0):
     """Add the eq 4 sums to ``rho`` (pre-filled with rho0), eq 5's to ``rho_contact``; local.
 
     Pairs with r0 > 0 are reference pairs (eq 4), r0 == 0 contact pairs (eq 5); r0 < 0 marks
@@ -84,20 +101,23 @@ def kernel_density(pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
     m = pi.shape[0]
     nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
-        _density_range(0, m, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact)
+        _density_range(0, m, pi, pj, r0, x, rho0, h, nhat, beta, stiffening, rho,
+                       rho_contact)
     else:
-        _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact)
+        _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, stiffening, rho,
+                         rho_contact)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
+def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, stiffening, rho, rho_contact):
     m = pi.shape[0]
     n = rho.shape[0]
     buf = np.empty((nt, 2, n))  # one set of sums per thread: pairs scatter to i and j
     for t in numba.prange(nt):
         buf[t] = 0.0  # each thread zeroes (and first touches) its own sums
         lo, hi = chunk(m, t, nt)
-        _density_range(lo, hi, pi, pj, r0, x, rho0, h, nhat, beta, buf[t, 0], buf[t, 1])
+        _density_range(lo, hi, pi, pj, r0, x, rho0, h, nhat, beta, stiffening, buf[t, 0],
+                       buf[t, 1])
     for i in numba.prange(n):
         for t in range(nt):
             rho[i] += buf[t, 0, i]
@@ -105,7 +125,8 @@ def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, rho, rho_contact):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
+def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
+                  c, theta,
                   cv, visc_linear, visc_quadratic, conduction, reach, visc_force, force,
                   dissipation, heat, closing, damping, visc_coef, touching):
     """:func:`pair_forces` over the pairs [lo, hi); local."""
@@ -128,10 +149,12 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass,
         elif r0[p] == 0.0:
             if r < 2.0 * h[j]:
                 active = True
-                dudr += a[i] * rho0[j] * beta * (-1.0 / (2.0 * h[j]))
+                _, dg = contact_shape(r / (2.0 * h[j]), stiffening)
+                dudr += a[i] * rho0[j] * beta * (dg / (2.0 * h[j]))
             if r < 2.0 * h[i]:
                 active = True
-                dudr += a[j] * rho0[i] * beta * (-1.0 / (2.0 * h[i]))
+                _, dg = contact_shape(r / (2.0 * h[i]), stiffening)
+                dudr += a[j] * rho0[i] * beta * (dg / (2.0 * h[i]))
         wx = v[i, 0] - v[j, 0]
         wy = v[i, 1] - v[j, 1]
         wz = v[i, 2] - v[j, 2]
@@ -185,7 +208,8 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass,
 
 def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
                 visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
-                closing, damping, visc_coef, touching, *, viscous_force=True):
+                closing, damping, visc_coef, touching, *, viscous_force=True,
+                stiffening=0.0):
     """Conservative, viscous and conduction terms of every pair; local.
 
     Args (arrays of owned + halo particles unless noted):
@@ -216,23 +240,25 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
         viscous_force: Add the viscous forces to ``force`` (False: the kicks apply the
             viscosity themselves, :mod:`.viscous_relaxation`; the coefficients, damping and
             dissipation are still computed).
+        stiffening: gamma of eq 5's stiffened kernel [-] (:func:`contact_shape`; 0: eq 5
+            as printed).
     """
     vf = 1.0 if viscous_force else 0.0
     m = pi.shape[0]
     nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
-        _forces_range(0, m, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
-                      cv, visc_linear, visc_quadratic, conduction, reach, vf, force,
+        _forces_range(0, m, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
+                      c, theta, cv, visc_linear, visc_quadratic, conduction, reach, vf, force,
                       dissipation, heat, closing, damping, visc_coef, touching)
     else:
-        _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
-                        cv, visc_linear, visc_quadratic, conduction, reach, vf, force,
+        _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
+                        c, theta, cv, visc_linear, visc_quadratic, conduction, reach, vf, force,
                         dissipation, heat, closing, damping, visc_coef, touching)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
-                    visc_linear, visc_quadratic, conduction, reach, visc_force, force,
+def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass, c,
+                    theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force, force,
                     dissipation, heat, closing, damping, visc_coef, touching):
     m = pi.shape[0]
     n = force.shape[0]
@@ -242,8 +268,9 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c
         fbuf[t] = 0.0
         sbuf[t] = 0.0
         lo, hi = chunk(m, t, nt)
-        _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
-                      cv, visc_linear, visc_quadratic, conduction, reach, visc_force, fbuf[t],
+        _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
+                      c, theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force,
+                      fbuf[t],
                       sbuf[t, 0], sbuf[t, 1], sbuf[t, 2], sbuf[t, 3], visc_coef, sbuf[t, 4])
     for i in numba.prange(n):
         for t in range(nt):

@@ -9,10 +9,14 @@ from hybrid_fx.solvers.run import set_up
 from tests.conftest import plate_scene
 
 
-@pytest.mark.parametrize("density, scale", [("kernel", (0.84, 0.84, 0.84)),
-                                            ("deformation_gradient", (0.97, 0.95, 0.84)),
-                                            ("affine_corrected", (0.97, 0.95, 0.84))])
-def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale):
+@pytest.mark.parametrize("density, scale, stiffening",
+                         [("kernel", (0.84, 0.84, 0.84), 0.0),
+                          ("deformation_gradient", (0.97, 0.95, 0.84), 0.0),
+                          ("affine_corrected", (0.97, 0.95, 0.84), 0.0),
+                          ("affine_corrected", (0.97, 0.95, 0.84), 10.0)],
+                         ids=["kernel", "deformation_gradient", "affine_corrected",
+                              "stiffened_contact"])
+def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale, stiffening):
     # Given compressed, jittered blocks in contact (eq 4 and eq 5 terms both active; with the
     # deformation-gradient density, a nearly uniaxial compression where rho0 / det F beats
     # eq 4 for most particles) with random entropies, When U0 is differenced in one
@@ -20,7 +24,8 @@ def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale):
     # step 1e-7 cm).
     comm = MPI.COMM_WORLD
     sim = set_up(comm, parse_scene(plate_scene(viscosity_linear=0.0, viscosity_quadratic=0.0,
-                                               conduction=0.0, density=density)))
+                                               conduction=0.0, density=density,
+                                               contact_stiffening=stiffening)))
     model = sim.model
     ps = model.particles
     y = sim.integrator.state()

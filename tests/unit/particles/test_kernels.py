@@ -116,6 +116,42 @@ def test_contact_kernel_between_bodies_is_linear_in_gap():
     assert rho[1] == pytest.approx(8.0 + 2.7 * BETA * (1 - 0.03 / 0.04))
 
 
+@pytest.mark.parametrize("gamma", [0.0, 3.0, 30.0])
+def test_stiffened_contact_kernel_starts_like_eq_5_and_its_slope_is_its_derivative(gamma):
+    # g(1) = 0 and g'(1) = -1 for every gamma (first touch as the printed eq 5); g' is the
+    # derivative of g (central differences); g and -g' grow as the pair closes, and with
+    # gamma > 0 without bound.
+    q = np.linspace(0.05, 1.0, 96)
+    g, dg = np.array([kernels.contact_shape(float(v), gamma) for v in q]).T
+    assert g[-1] == 0.0 and dg[-1] == -1.0
+    e = 1e-6
+    fd = [(kernels.contact_shape(float(v) + e, gamma)[0]
+           - kernels.contact_shape(float(v) - e, gamma)[0]) / (2 * e) for v in q[:-1]]
+    np.testing.assert_allclose(dg[:-1], fd, rtol=1e-6)
+    assert np.all(np.diff(g) < 0) and np.all(np.diff(-dg) <= 0)
+    if gamma == 0.0:
+        np.testing.assert_array_equal(g, 1.0 - q)
+    else:
+        assert -dg[0] > gamma * 10  # (1/q - 1)/q^2 = 380 at q = 0.05
+
+
+def test_stiffened_contact_kernel_between_bodies():
+    # Two lone particles of different bodies inside each other's support gain
+    # rho0_j beta g(r / 2 h_j), g the stiffened kernel.
+    x = np.array([[0.0, 0, 0], [0.03, 0, 0]])
+    b = dict(kind=np.zeros(2, np.int32), key=np.arange(2, dtype=np.int64),
+             ref_keys=np.full((2, 8), -1, np.int64), ref_rest=np.zeros((2, 8)),
+             nhat=np.ones(2), h=np.array([0.02, 0.025]), rho0=np.array([2.7, 8.0]))
+    _, (pi, pj, r0) = density(b, x)
+    rho, contact = b["rho0"].copy(), np.zeros(2)
+    kernels.kernel_density(pi, pj, r0, x, b["rho0"], b["h"], b["nhat"], BETA, rho, contact,
+                           stiffening=4.0)
+    for i, j in ((0, 1), (1, 0)):
+        q = 0.03 / (2 * b["h"][j])
+        g = (1 - q) + 2.0 * (1 / q - 1) ** 2
+        assert contact[i] == pytest.approx(b["rho0"][j] * BETA * g, rel=1e-14)
+
+
 def test_only_pairs_that_carry_a_force_mark_their_particles_as_touching():
     # Given a contact pair inside eq 5's support (0, 1), one approaching from just outside it
     # but within the kernel reach (2, 3), and a lone particle (4), all hot (large sound
@@ -196,13 +232,13 @@ def test_threaded_pair_passes_agree_with_one_thread_to_round_off():
     b, x, v, rng = jittered_block(4, seed=5)
     n = len(x)
     _, (pi, pj, r0) = density(b, x)
-    args = (pi, pj, r0, x, b["rho0"], b["h"], b["nhat"], BETA)
+    args = (pi, pj, r0, x, b["rho0"], b["h"], b["nhat"], BETA, 2.0)  # (a stiffened contact)
     one, three = one_and_three_threads(kernels._density_range, kernels._density_threads,
                                        len(pi), args, lambda: (b["rho0"].copy(), np.zeros(n)))
     for p, q in zip(one, three, strict=True):
         np.testing.assert_allclose(q, p, rtol=1e-13, atol=1e-15)
     a = rng.uniform(0.0, 1e-4, n)
-    common = (pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, a, np.full(n, 1e-3),
+    common = (pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, 2.0, a, a, np.full(n, 1e-3),
               np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1, 1.0,
               1.0)
 
