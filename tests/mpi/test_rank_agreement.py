@@ -10,6 +10,8 @@ import h5py
 import numpy as np
 import pytest
 
+from hybrid_fx.analysis import analyze_folder
+
 pytestmark = pytest.mark.serial
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -89,10 +91,28 @@ def test_default_demo_agrees_across_ranks_and_forms_a_debris_cloud(tmp_path):
     # What a user compares, to tolerances that fit a fragmenting run: the energy error, the
     # final energy and the failed elements (measured with the default affine-corrected
     # density: errors 1.259e-3 and 1.266e-3, final energies 6.4e-6 apart, 729 and 727
-    # failed elements; with eq 4 alone 4.6e-6 apart).
+    # failed elements; with eq 4 alone 4.6e-6 apart; 2026-12-17: 892 and 890 steps, errors
+    # 1.266e-3 and 1.259e-3, final energies 6.9e-6 apart, 727 and 726 failed). The energy
+    # differs by the integration error's share of the two step sequences, not by round-off
+    # in the sums: 1e-6 would need the runs to take the same steps.
     assert s2["energy_rel_error"] == pytest.approx(s1["energy_rel_error"], rel=0.1)
     assert s2["energy_final"] == pytest.approx(s1["energy_final"], rel=3e-5)
     assert s2["failed_elements"] == pytest.approx(s1["failed_elements"], rel=0.01)
+    # The hole and the debris cloud, as `hybrid-fx analyze` measures them (measured
+    # 2026-12-17: both runs 8.84 x 8.84 mm, 170 perforated columns; leading edge 7.4505 km/s
+    # on both; spread 47.26 and 47.28 degrees; cloud mass 0.3603 and 0.3608 g; the damaged
+    # region, which one stray failed column widens, 12.8 and 11.4 mm).
+    a1, a2 = (analyze_folder(tmp_path / f"d{r}", pictures=False) for r in (1, 2))
+    cell_mm = 1.27 / 2  # two cells through the bumper
+    for axis in ("hole_major_mm", "hole_minor_mm"):
+        assert a1["wall"][axis] > 5.0  # a hole, larger than the 5 mm sphere
+        assert abs(a2["wall"][axis] - a1["wall"][axis]) <= cell_mm
+    assert a2["wall"]["perforated_columns"] == pytest.approx(
+        a1["wall"]["perforated_columns"], rel=0.05)
+    d1, d2 = a1["debris"], a2["debris"]
+    assert d2["leading_edge_speed_km_s"] == pytest.approx(d1["leading_edge_speed_km_s"], rel=0.01)
+    assert abs(d2["spread_half_angle_deg"] - d1["spread_half_angle_deg"]) < 1.0
+    assert d2["mass_g"] == pytest.approx(d1["mass_g"], rel=0.01)
     frame = last_frame(tmp_path / "d1")
     behind = frame["position"][:, 2] < -0.0635 - 0.3  # 3 mm behind the bumper's rear face
     # measured 12.9% (1,057 of 8,192; eq 4 alone 11.6%; the projectile is 741, 9.0%: bumper
