@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -165,6 +166,26 @@ def _check_energy(sim: Simulation, start: dict[str, Any], alarm: float) -> None:
             f"total energy drifted by {drift:.3g} of its initial value at t = "
             f"{integ.time:.6g} us (step {integ.steps}), beyond numerics.energy_alarm = "
             f"{alarm:g}; {sim.model.extremes(y)}")
+
+
+def energy_watch(sim: Simulation) -> Callable[[float], None]:
+    """The energy alarm of ``hybrid-fx run`` as an ``on_step`` of ``Integrator.run_until``.
+
+    Takes the current total energy as the start (one evaluation, collective); the callback
+    checks the drift every :data:`ALARM_STEPS` steps against ``numerics.energy_alarm``
+    (0: never) and raises :class:`NumericalBlowUp` beyond it. For the verification
+    problems, which step the integrator themselves and must not measure a run that blew up.
+    """
+    integ = sim.integrator
+    alarm = sim.scene.numerics.energy_alarm
+    integ.evaluate()
+    start = {"total": sum(sim.model.energies(integ.state()))}
+
+    def on_step(_dt: float) -> None:
+        if alarm > 0 and integ.steps % ALARM_STEPS == 0:
+            _check_energy(sim, start, alarm)
+
+    return on_step
 
 
 def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,

@@ -47,7 +47,7 @@ from hybrid_fx.eos import EquationOfState
 from hybrid_fx.hugoniot import shock_state
 from hybrid_fx.materials import ALUMINIUM
 from hybrid_fx.scene import parse_scene
-from hybrid_fx.solvers.run import set_up
+from hybrid_fx.solvers.run import energy_watch, set_up
 
 FLYER, TARGET, WIDTH = 0.3, 0.6, 2.4  # thicknesses and lateral size [cm]
 COLUMN = 0.3  # half width of the measured centre column [cm]
@@ -130,9 +130,11 @@ def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = 
     t_contact = GAP_CELLS * cell_size_cm / v
     t_a, t_b = t_contact + 0.25 * TARGET / us_est, t_contact + 0.5 * TARGET / us_est
 
-    sim.integrator.run_until(t_a)
+    # The energy alarm of a run: a blow-up at the plate edges must not pass as a measurement.
+    watch = energy_watch(sim)
+    sim.integrator.run_until(t_a, on_step=watch)
     z_a = _front(_column(sim, comm), v / 4)
-    sim.integrator.run_until(t_b)
+    sim.integrator.run_until(t_b, on_step=watch)
     col = _column(sim, comm)
     z_b = _front(col, v / 4)
     shock_speed = (z_a - z_b) / (t_b - t_a)

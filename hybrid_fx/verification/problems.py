@@ -48,6 +48,13 @@ def _sim(comm: MPI.Comm, doc: dict, **numerics: Any):
     return set_up(comm, parse_scene(doc))
 
 
+def _watch(sim):
+    """The run's energy alarm for a problem's own stepping (``solvers.run.energy_watch``)."""
+    from hybrid_fx.solvers.run import energy_watch
+
+    return energy_watch(sim)
+
+
 def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
                   width: float = 1.6, cfl: float | None = None, density: str | None = None
                   ) -> dict[str, Any]:
@@ -106,8 +113,9 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
             & (np.abs(ps.x[:, 1]) < column) for p in planes]
     times: list[float] = []
     means: list[list[float]] = [[], []]
+    watch = _watch(sim)
     while integ.time < (abs(planes[1]) + 0.15) / expected:
-        integ.step()
+        watch(integ.step())
         v = -integ.state()[:, 5] / ps.mass
         times.append(integ.time)
         for j, sel in enumerate(near):
@@ -211,7 +219,7 @@ def closed_system(comm: MPI.Comm, cell_size: float, *, duration: float = 1.0,
     e0 = sum(model.energies(y))
     p0 = model.momentum(y)
     scale = comm.allreduce(float(np.linalg.norm(y[:, 3:6], axis=1).sum()))
-    integ.run_until(gap / 0.2 + duration)
+    integ.run_until(gap / 0.2 + duration, on_step=_watch(sim))
     y = integ.state()
     integ.evaluate()
     e1 = sum(model.energies(y))
@@ -249,7 +257,7 @@ def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 
     flyer = ps.x[:, 2] > 0.1
     y[flyer, 5] = -speed_m_s * 1e-4 * ps.mass[flyer]
     integ.x.getArray()[:] = y.ravel()
-    integ.run_until(end_time)
+    integ.run_until(end_time, on_step=_watch(sim))
     # Each element's historical peak tensile pressure (the state eq 24 reads), so the
     # measurement costs no evaluation of its own; of the intact elements only.
     centre = ps.x[terms.conn[:, 8]]
