@@ -47,6 +47,14 @@ from hybrid_fx.particles.kernels import REST_TOLERANCE
 #: affine map reads 0 to round-off. docs/method.md has the shot that set these.)
 NONAFFINE_FADE = (0.005, 0.02)
 
+#: Compression rho_F / rho0 = 1 / det F where the correction starts to fade, and where it is
+#: gone. No shock in a metal reaches 3 (aluminium's Hugoniot at 70 km/s impact reads 2.8);
+#: a stencil that F reads beyond it is flattened, not compressed: a sheet stretched in its
+#: plane and collapsed across it (det F -> 0 with every bond F D still long, so eq 4 reads
+#: nothing), where rho_F F^-T grows as 1 / det F^2. One such stencil at the edge of a
+#: 10 km/s planar impact read rho_F = 2,800 rho0 and blew the run up (docs/method.md).
+CRUSH_FADE = (3.0, 4.5)
+
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def affine_gradients(b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, active):
@@ -159,8 +167,9 @@ def affine_kernel_sums(bonds, x, x0, f, active, rho0, nhat, k, dk_df, resid):
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, b,
-                      fade_start, fade_end, correction, dcorr, spring, eta):
-    """The correction w_i psi_i e_i and its factors for the bond forces; local.
+                      fade_start, fade_end, correction, dcorr, spring, eta,
+                      crush_start=CRUSH_FADE[0], crush_end=CRUSH_FADE[1]):
+    """The correction w_i psi_i phi_i e_i and its factors for the bond forces; local.
 
     Args:
         active: Particles whose correction counts.
@@ -176,17 +185,22 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a,
         fade_start: The non-affinity eta where psi starts to fall from 1 [-]
             (:data:`NONAFFINE_FADE`).
         fade_end: The non-affinity eta where psi reaches 0 [-].
-        correction: Out, w_i psi_i e_i, e_i = max(rho_F - rho0, 0) - K_i (0 where not
-            active) [g/cm3]; a_i times it is the stretch fade's factor q_i.
+        correction: Out, w_i psi_i phi_i e_i, e_i = max(rho_F - rho0, 0) - K_i (0 where not
+            active) [g/cm3], phi_i the compression fade (:data:`CRUSH_FADE`, in
+            c = rho_F / rho0); a_i times it is the stretch fade's factor q_i.
         dcorr: Out, (n, 3, 3) the factor of G_i / a_i before A^-1:
-            w_i psi_i (rho_F F^-T [rho_F > rho0] + dK_i/dF) + spring_i B_i [g/cm3].
-        spring: Out, d(rho_ref)/d(eta) * 2 / tr A = 2 w_i e_i psi'_i / tr A_i [g/cm5]. With
+            w_i psi_i (phi_i (rho_F F^-T [rho_F > rho0] + dK_i/dF) + e_i phi'_i c_i F^-T)
+            + spring_i B_i [g/cm3] (minus the correction's gradient; dc/dF = -c F^-T).
+        spring: Out, d(rho_ref)/d(eta) * 2 / tr A = 2 w_i e_i phi_i psi'_i / tr A_i
+            [g/cm5]. With
             d(eta_i)/d(d_ij) = 2 (d_ij - F_i D_ij) / tr A_i (the residual's gradient in F
             vanishes: F is its minimiser), particle i's term pushes j by
             -a_i spring_i d_ij (the central term of
             :func:`hybrid_fx.particles.deformation.bond_forces`) + a_i spring_i F_i D_ij
             (in G_i, through dcorr's spring_i B_i).
         eta: Out, the non-affinity resid / tr A [-].
+        crush_start: The compression rho_F / rho0 where phi starts to fall from 1 [-].
+        crush_end: The compression where phi reaches 0 [-].
     """
     for i in numba.prange(correction.shape[0]):
         correction[i] = 0.0
@@ -199,16 +213,21 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a,
             continue
         eta[i] = resid[i] / trace_a[i]
         psi, dpsi = _nonaffine_fade(eta[i], fade_start, fade_end)
-        if psi == 0.0:
+        crush = rho_f[i] / rho0[i]
+        phi, dphi = _nonaffine_fade(crush, crush_start, crush_end)
+        if psi == 0.0 or phi == 0.0:
             continue
         compressed = rho_f[i] > rho0[i]
         e = (rho_f[i] - rho0[i] if compressed else 0.0) - k[i]
-        correction[i] = w[i] * psi * e
-        spring[i] = 2.0 * w[i] * e * dpsi / trace_a[i]
+        correction[i] = w[i] * psi * phi * e
+        spring[i] = 2.0 * w[i] * e * phi * dpsi / trace_a[i]
+        # -d(w psi phi e)/dF through phi: dc/dF = -c F^-T, and dcorr carries -dC/dF.
+        through_crush = w[i] * psi * e * dphi * crush
         for r in range(3):
             for c in range(3):
                 g = dk_df[i, r, c]
                 if compressed:
                     g += rho_f[i] * f_inv_t[i, r, c]
-                dcorr[i, r, c] = w[i] * psi * g + spring[i] * b[i, r, c]
+                dcorr[i, r, c] = (w[i] * psi * phi * g + through_crush * f_inv_t[i, r, c]
+                                  + spring[i] * b[i, r, c])
 

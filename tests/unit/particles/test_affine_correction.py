@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hybrid_fx.particles import deformation, kernels
+from hybrid_fx.particles import affine_correction, deformation, kernels
 from hybrid_fx.particles.stencil_density import StencilDensity
 from tests.unit.particles.test_deformation import _pairs, assert_forces_are_the_gradient, bonds
 from tests.unit.particles.test_kernels import BETA, RHO0, bcc_block
@@ -212,3 +212,46 @@ def test_bond_passes_do_not_depend_on_the_thread_count():
         lambda: (np.zeros((n, 3)),))
     assert np.abs(one[0]).sum() > 0
     np.testing.assert_allclose(three[0], one[0], rtol=1e-12, atol=1e-14 * np.abs(one[0]).max())
+
+
+def test_the_correction_fades_beyond_any_shock_compression_and_forces_stay_exact():
+    # Given a block crushed along z to 0.26-0.30 of its height (rho0 / det F from 3.3 to
+    # 3.8 rho0, inside CRUSH_FADE) and jittered, Then the correction is partly faded there,
+    # gone where F reads beyond the fade's end, and the forces are the gradient of
+    # U = sum c_i rho_i through the fade (its det F term included).
+    start, end = affine_correction.CRUSH_FADE
+    rng = np.random.default_rng(3)
+    b = bcc_block(3)
+    pairs, sd = stencil(b)
+    x = b["x"] * np.array([1.0, 1.0, 0.28]) + rng.normal(0, 5e-4, b["x"].shape)
+    x[:, 2] *= 1.0 + 0.07 * np.sin(7.0 * b["x"][:, 0])  # a spread of det F across the block
+    terms, rho_k = density(b, x, pairs, sd)
+    f = np.zeros((len(x), 3, 3))
+    count, w = np.zeros(len(x), np.int64), np.ones(len(x))
+    deformation.bond_sums(bonds(pairs, len(x)), np.ascontiguousarray(x), b["x"], f, count, w)
+    crush = np.zeros(len(x))
+    for i in np.flatnonzero(terms.active):
+        crush[i] = 1.0 / np.linalg.det(f[i] @ sd.a_inv[i])
+    fading = terms.active & (crush > start) & (crush < end)
+    assert fading.sum() >= 3
+    _assert_exact_forces(b, x, rng.uniform(0.5, 1.5, len(x)), pairs, sd,
+                         list(np.flatnonzero(fading)[:4]))
+
+
+def test_a_flattened_stencil_reads_eq_4_alone():
+    # Given a block stretched 1.286x in x and y and collapsed to 0.05 in z (det F = 0.083,
+    # so rho0 / det F = 12 rho0, with every bond F D 5% longer than at rest: eq 4 reads
+    # rho0, and the bonds are inside the stretch fade, w > 0), Then the correction is off
+    # and the density is eq 4's (without the compression fade it reads far more here, and
+    # such a stencil at a plate's edge blew a 10 km/s run up).
+    b = bcc_block(3)
+    pairs, sd = stencil(b)
+    x = b["x"] * np.array([1.286, 1.286, 0.05])
+    terms, rho_k = density(b, x, pairs, sd)
+    w = np.ones(len(x))
+    deformation.bond_sums(bonds(pairs, len(x)), np.ascontiguousarray(x), b["x"],
+                          np.zeros((len(x), 3, 3)), np.zeros(len(x), np.int64), w)
+    inner = sd.usable
+    assert inner.any() and np.all(w[inner] > 0.0)
+    np.testing.assert_array_equal(terms.rho_ref[inner], rho_k[inner])
+    np.testing.assert_allclose(rho_k[inner], RHO0)
