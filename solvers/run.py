@@ -168,18 +168,22 @@ def _check_energy(sim: Simulation, start: dict[str, Any], alarm: float) -> None:
             f"{alarm:g}; {sim.model.extremes(y)}")
 
 
-def energy_watch(sim: Simulation) -> Callable[[float], None]:
-    """The energy alarm of ``hybrid-fx run`` as an ``on_step`` of ``Integrator.run_until``.
+def energy_watch(sim: Simulation, start_total: float | None = None
+                 ) -> Callable[[float], None]:
+    """The energy alarm, as an ``on_step`` of ``Integrator.run_until``; collective.
 
-    Takes the current total energy as the start (one evaluation, collective); the callback
-    checks the drift every :data:`ALARM_STEPS` steps against ``numerics.energy_alarm``
-    (0: never) and raises :class:`NumericalBlowUp` beyond it. For the verification
-    problems, which step the integrator themselves and must not measure a run that blew up.
+    The callback checks the drift of the total energy from ``start_total`` [Mbar cm3]
+    every :data:`ALARM_STEPS` steps against ``numerics.energy_alarm`` (0: never) and raises
+    :class:`NumericalBlowUp` beyond it. Without ``start_total`` the current state's total
+    is the start (one evaluation). :func:`run` and the verification problems, which step
+    the integrator themselves, use it: neither may carry on past a run that blew up.
     """
     integ = sim.integrator
     alarm = sim.scene.numerics.energy_alarm
-    integ.evaluate()
-    start = {"total": sum(sim.model.energies(integ.state()))}
+    if start_total is None:
+        integ.evaluate()
+        start_total = sum(sim.model.energies(integ.state()))
+    start = {"total": start_total}
 
     def on_step(_dt: float) -> None:
         if alarm > 0 and integ.steps % ALARM_STEPS == 0:
@@ -264,7 +268,7 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
                         "one ends", out / "analysis.json")
     bar = _progress(comm, scene.end_time, start=integ.time, enabled=progress)
     status, diagnosis = "completed", None
-    alarm = scene.numerics.energy_alarm
+    watch = energy_watch(sim, start["total"])
     interrupt = _Interrupt()
     try:
         while integ.time < scene.end_time * (1 - 1e-12):
@@ -283,8 +287,7 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
             dt = integ.step(max_dt=target - integ.time)
             if bar is not None:
                 bar.update(dt)
-            if alarm > 0 and integ.steps % ALARM_STEPS == 0:
-                _check_energy(sim, start, alarm)
+            watch(dt)
             if integ.time >= target * (1 - 1e-12):
                 y = integ.state()
                 integ.evaluate()

@@ -48,11 +48,11 @@ def _sim(comm: MPI.Comm, doc: dict, **numerics: Any):
     return set_up(comm, parse_scene(doc))
 
 
-def _watch(sim):
+def _watch(sim, start_total: float | None = None):
     """The run's energy alarm for a problem's own stepping (``solvers.run.energy_watch``)."""
     from hybrid_fx.solvers.run import energy_watch
 
-    return energy_watch(sim)
+    return energy_watch(sim, start_total)
 
 
 def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
@@ -219,7 +219,7 @@ def closed_system(comm: MPI.Comm, cell_size: float, *, duration: float = 1.0,
     e0 = sum(model.energies(y))
     p0 = model.momentum(y)
     scale = comm.allreduce(float(np.linalg.norm(y[:, 3:6], axis=1).sum()))
-    integ.run_until(gap / 0.2 + duration, on_step=_watch(sim))
+    integ.run_until(gap / 0.2 + duration, on_step=_watch(sim, e0))
     y = integ.state()
     integ.evaluate()
     e1 = sum(model.energies(y))
