@@ -48,8 +48,8 @@ from hybrid_fx.particles.kernels import REST_TOLERANCE
 NONAFFINE_FADE = (0.005, 0.02)
 
 #: Compression rho_F / rho0 = 1 / det F where the correction starts to fade, and where it is
-#: gone. No shock in a metal reaches 3 (aluminium's Hugoniot at 70 km/s impact reads 2.8);
-#: a stencil that F reads beyond it is flattened, not compressed: a sheet stretched in its
+#: gone. Aluminium's Hugoniot (the EOS's own) reads 2.8 at a 70 km/s symmetric impact, the
+#: fastest scene; a stencil that F reads beyond 3 is flattened, not compressed: a sheet stretched in its
 #: plane and collapsed across it (det F -> 0 with every bond F D still long, so eq 4 reads
 #: nothing), where rho_F F^-T grows as 1 / det F^2. One such stencil at the edge of a
 #: 10 km/s planar impact read rho_F = 2,800 rho0 and blew the run up (docs/method.md).
@@ -120,14 +120,14 @@ def _misfit(f, i, c0, c1, c2, d0, d1, d2):
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _nonaffine_fade(eta, start, end):
-    """(psi, dpsi/deta): 1 up to start, a C1 smoothstep to 0 at end."""
-    if eta <= start:
+def _smooth_fade(x, start, end):
+    """(psi, dpsi/dx): 1 up to start, a C1 smoothstep to 0 at end (both fades)."""
+    if x <= start:
         return 1.0, 0.0
-    if eta >= end:
+    if x >= end:
         return 0.0, 0.0
     width = end - start
-    t = (eta - start) / width
+    t = (x - start) / width
     return 1.0 - t * t * (3.0 - 2.0 * t), -6.0 * t * (1.0 - t) / width
 
 
@@ -167,8 +167,8 @@ def affine_kernel_sums(bonds, x, x0, f, active, rho0, nhat, k, dk_df, resid):
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, b,
-                      fade_start, fade_end, correction, dcorr, spring, eta,
-                      crush_start=CRUSH_FADE[0], crush_end=CRUSH_FADE[1]):
+                      fade_start, fade_end, crush_start, crush_end, correction, dcorr, spring,
+                      eta):
     """The correction w_i psi_i phi_i e_i and its factors for the bond forces; local.
 
     Args:
@@ -185,6 +185,9 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a,
         fade_start: The non-affinity eta where psi starts to fall from 1 [-]
             (:data:`NONAFFINE_FADE`).
         fade_end: The non-affinity eta where psi reaches 0 [-].
+        crush_start: The compression rho_F / rho0 where phi starts to fall from 1 [-]
+            (:data:`CRUSH_FADE`).
+        crush_end: The compression where phi reaches 0 [-].
         correction: Out, w_i psi_i phi_i e_i, e_i = max(rho_F - rho0, 0) - K_i (0 where not
             active) [g/cm3], phi_i the compression fade (:data:`CRUSH_FADE`, in
             c = rho_F / rho0); a_i times it is the stretch fade's factor q_i.
@@ -199,8 +202,6 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a,
             :func:`hybrid_fx.particles.deformation.bond_forces`) + a_i spring_i F_i D_ij
             (in G_i, through dcorr's spring_i B_i).
         eta: Out, the non-affinity resid / tr A [-].
-        crush_start: The compression rho_F / rho0 where phi starts to fall from 1 [-].
-        crush_end: The compression where phi reaches 0 [-].
     """
     for i in numba.prange(correction.shape[0]):
         correction[i] = 0.0
@@ -212,9 +213,9 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a,
         if not active[i]:
             continue
         eta[i] = resid[i] / trace_a[i]
-        psi, dpsi = _nonaffine_fade(eta[i], fade_start, fade_end)
+        psi, dpsi = _smooth_fade(eta[i], fade_start, fade_end)
         crush = rho_f[i] / rho0[i]
-        phi, dphi = _nonaffine_fade(crush, crush_start, crush_end)
+        phi, dphi = _smooth_fade(crush, crush_start, crush_end)
         if psi == 0.0 or phi == 0.0:
             continue
         compressed = rho_f[i] > rho0[i]

@@ -126,9 +126,8 @@ def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, stiffening, rho, rh
 
 @numba.njit(cache=True, error_model="numpy")
 def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                  c, theta,
-                  cv, visc_linear, visc_quadratic, conduction, reach, visc_force, force,
-                  dissipation, heat, closing, damping, visc_coef, touching):
+                  c, theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force,
+                  force, dissipation, heat, closing, damping, visc_coef, touching):
     """:func:`pair_forces` over the pairs [lo, hi); local."""
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
@@ -270,8 +269,8 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_
         lo, hi = chunk(m, t, nt)
         _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
                       c, theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force,
-                      fbuf[t],
-                      sbuf[t, 0], sbuf[t, 1], sbuf[t, 2], sbuf[t, 3], visc_coef, sbuf[t, 4])
+                      fbuf[t], sbuf[t, 0], sbuf[t, 1], sbuf[t, 2], sbuf[t, 3], visc_coef,
+                      sbuf[t, 4])
     for i in numba.prange(n):
         for t in range(nt):
             for d in range(3):

@@ -89,11 +89,14 @@ class StencilDensity:
         trace_a: tr A_i = sum_j |D_ij|^2 of the owned particles [cm2].
         nonaffine_fade: The non-affinity where the affine correction starts to fade and
             where it is gone [-].
+        crush_fade: The compression rho0 / det F where it starts to fade and where it is
+            gone [-].
     """
 
     def __init__(self, form: str, a_inv: npt.NDArray[np.float64],
                  usable: npt.NDArray[np.bool_], trace_a: npt.NDArray[np.float64], *,
-                 nonaffine_fade: tuple[float, float] = affine_correction.NONAFFINE_FADE):
+                 nonaffine_fade: tuple[float, float] = affine_correction.NONAFFINE_FADE,
+                 crush_fade: tuple[float, float] = affine_correction.CRUSH_FADE):
         if form not in STENCIL_FORMS:
             raise ValueError(f"form must be one of {STENCIL_FORMS}, got {form!r}")
         self.form = form
@@ -101,6 +104,7 @@ class StencilDensity:
         self.usable = usable
         self.trace_a = trace_a
         self.nonaffine_fade = nonaffine_fade
+        self.crush_fade = crush_fade
 
     @classmethod
     def at_rest(cls, form: str, pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
@@ -161,7 +165,8 @@ class StencilDensity:
         correction, dcorr = np.zeros(n), zeros((n, 3, 3))
         spring, eta = np.zeros(n), np.zeros(n)
         affine_correction.affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid,
-                                            self.trace_a, b, *self.nonaffine_fade, correction,
+                                            self.trace_a, b, *self.nonaffine_fade,
+                                            *self.crush_fade, correction,
                                             dcorr, spring, eta)
         active &= eta < self.nonaffine_fade[1]
         # The particle terms carry compression only: where the correction would take the

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hybrid_fx.particles import affine_correction, deformation, kernels
+from hybrid_fx.particles import deformation, kernels
 from hybrid_fx.particles.stencil_density import StencilDensity
 from tests.unit.particles.test_deformation import _pairs, assert_forces_are_the_gradient, bonds
 from tests.unit.particles.test_kernels import BETA, RHO0, bcc_block
@@ -216,13 +216,12 @@ def test_bond_passes_do_not_depend_on_the_thread_count():
 
 def test_the_correction_fades_beyond_any_shock_compression_and_forces_stay_exact():
     # Given a block crushed along z to 0.26-0.30 of its height (rho0 / det F from 3.3 to
-    # 3.8 rho0, inside CRUSH_FADE) and jittered, Then the correction is partly faded there,
-    # gone where F reads beyond the fade's end, and the forces are the gradient of
-    # U = sum c_i rho_i through the fade (its det F term included).
-    start, end = affine_correction.CRUSH_FADE
+    # 3.8 rho0, inside the compression fade) and jittered, Then the forces are the gradient
+    # of U = sum c_i rho_i on stencils inside the fade (its det F term included).
     rng = np.random.default_rng(3)
     b = bcc_block(3)
     pairs, sd = stencil(b)
+    start, end = sd.crush_fade
     x = b["x"] * np.array([1.0, 1.0, 0.28]) + rng.normal(0, 5e-4, b["x"].shape)
     x[:, 2] *= 1.0 + 0.07 * np.sin(7.0 * b["x"][:, 0])  # a spread of det F across the block
     terms, rho_k = density(b, x, pairs, sd)
