@@ -51,8 +51,9 @@ NONAFFINE_FADE = (0.005, 0.02)
 #: gone. Aluminium's Hugoniot (the EOS's own) reads 2.8 at a 70 km/s symmetric impact, the
 #: fastest scene; a stencil that F reads beyond 3 is flattened, not compressed: a sheet
 #: stretched in its plane and collapsed across it (det F -> 0 with every bond F D still
-#: long, so eq 4 reads nothing), where rho_F F^-T grows as 1 / det F^2. One such stencil at the edge of a
-#: 10 km/s planar impact read rho_F = 2,800 rho0 and blew the run up (docs/method.md).
+#: long, so eq 4 reads nothing), where rho_F F^-T grows as 1 / det F^2. One such stencil
+#: at the edge of a 10 km/s planar impact read rho_F = 2,800 rho0 and blew the run up
+#: (docs/method.md).
 CRUSH_FADE = (3.0, 4.5)
 
 
