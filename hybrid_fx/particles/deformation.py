@@ -73,6 +73,9 @@ MAX_IMBALANCE = 0.2
 #: Bond stretch s = r / r0 where rho_F starts to fade, and where it is gone (below the pair
 #: list's reach of 1.25 r0, so that a bond cannot leave the list while rho_F still counts).
 TAPER_START, TAPER_END = 1.1, 1.2
+#: A stretch this far below TAPER_START has phi = 1 whatever the rounding of r and r / r0,
+#: so the bond kernels skip the square root there.
+_UNFADED = 0.95 * TAPER_START
 #: Bonded pairs: reference distance below this times h_i + h_j (2 h ~ the rest distance r0;
 #: takes the lattice neighbours up to two cells apart, 2.31 r0 on a regular lattice).
 BONDED_REACH = 2.5
@@ -144,10 +147,22 @@ def bonded_pairs(pi, pj, r0, x0, h, body, full_stencil):
         body: Body index per particle.
         full_stencil: Per particle, whether its stencil is usable (from rest).
     """
-    d0 = np.linalg.norm(x0[pi] - x0[pj], axis=1)
-    bonded = ((r0 == 0.0) & (body[pi] == body[pj]) & full_stencil[pi] & full_stencil[pj]
-              & (d0 < BONDED_REACH * (h[pi] + h[pj])))
-    return np.where(bonded, -1.0, r0)
+    return _bonded_rest(pi, pj, r0, np.ascontiguousarray(x0), h, body, full_stencil,
+                        BONDED_REACH)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _bonded_rest(pi, pj, r0, x0, h, body, full_stencil, reach):
+    """:func:`bonded_pairs` in one pass (numpy's temporaries were half a list rebuild)."""
+    out = r0.copy()
+    for p in range(pi.shape[0]):
+        i, j = pi[p], pj[p]
+        if r0[p] != 0.0 or body[i] != body[j] or not (full_stencil[i] and full_stencil[j]):
+            continue
+        d0, d1, d2 = x0[i, 0] - x0[j, 0], x0[i, 1] - x0[j, 1], x0[i, 2] - x0[j, 2]
+        if np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) < reach * (h[i] + h[j]):
+            out[p] = -1.0
+    return out
 
 
 def stencil_imbalance(pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
@@ -210,17 +225,39 @@ def bond_sums(bonds, x, x0, b, count, w):
     """
     start, other, rest = bonds
     for i in numba.prange(start.shape[0] - 1):
+        # The sums in scalars: stores to b would have to be reloaded around every load of x
+        # (numba cannot tell the arrays apart). Same additions in the same order as into b.
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        yi0, yi1, yi2 = x0[i, 0], x0[i, 1], x0[i, 2]
+        s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
         wi = 1.0
         for k in range(start[i], start[i + 1]):
             j = other[k]
-            r2 = 0.0
-            for a in range(3):
-                d = x[j, a] - x[i, a]
-                r2 += d * d
-                for c in range(3):
-                    b[i, a, c] += d * (x0[j, c] - x0[i, c])
+            d0, d1, d2 = x[j, 0] - xi0, x[j, 1] - xi1, x[j, 2] - xi2
+            e0, e1, e2 = x0[j, 0] - yi0, x0[j, 1] - yi1, x0[j, 2] - yi2
+            s00 += d0 * e0
+            s01 += d0 * e1
+            s02 += d0 * e2
+            s10 += d1 * e0
+            s11 += d1 * e1
+            s12 += d1 * e2
+            s20 += d2 * e0
+            s21 += d2 * e1
+            s22 += d2 * e2
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            if r2 <= (_UNFADED * rest[k]) ** 2:
+                continue  # well inside the taper's start: phi = 1 without the square root
             phi, _ = _fade(np.sqrt(r2) / rest[k])
             wi *= phi
+        b[i, 0, 0] += s00
+        b[i, 0, 1] += s01
+        b[i, 0, 2] += s02
+        b[i, 1, 0] += s10
+        b[i, 1, 1] += s11
+        b[i, 1, 2] += s12
+        b[i, 2, 0] += s20
+        b[i, 2, 1] += s21
+        b[i, 2, 2] += s22
         count[i] += start[i + 1] - start[i]
         w[i] *= wi
 
