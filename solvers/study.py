@@ -1,7 +1,8 @@
 """Parametric studies and ballistic-limit searches: ``hybrid-fx study STUDY.toml``.
 
 A study file names a base scene and what to vary in it: a ``[grid]`` of values, a list of
-``[[cases]]`` or a ``[ballistic_limit]`` search. Every variant is built and validated before
+``[[cases]]``, a ``[ballistic_limit]`` search or a ``[convergence]`` study over resolutions
+(:mod:`hybrid_fx.solvers.convergence_study`). Every variant is built and validated before
 anything runs. Each runs in its own folder (``hybrid-fx run`` then ``hybrid-fx analyze``, as
 subprocesses), so an interrupted study resumes where it stopped. Sizes are cm, speeds cm/us
 unless a unit is written. See docs/studies.md.
@@ -29,13 +30,14 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_fx.scene import SceneError, parse_scene
+from hybrid_fx.solvers import convergence_study
 from hybrid_fx.solvers.cli import EXIT_DIVERGED
 from hybrid_fx.threads import threads_per_rank
 from hybrid_fx.units import Dimension, UnitError, parse_quantity, to_unit
 
 log = logging.getLogger("hybrid_fx")
 
-_MODES = ("grid", "cases", "ballistic_limit")
+_MODES = ("grid", "cases", "ballistic_limit", "convergence")
 _STUDY_KEYS = ("scene", "out", "jobs", "ranks", "resolution", "end_time")
 _LIMIT_KEYS = ("velocity", "velocities", "size", "lo", "hi", "iterations")
 #: hybrid_fx.checkpoint.FILE, not imported: that module would start MPI in the study process.
@@ -106,6 +108,8 @@ class Study:
     settings: Settings
     variants: list[Variant]
     limit: Limit | None
+    #: The [resolution] key a convergence study varies (None: not a convergence study).
+    convergence: str | None = None
 
 
 #: Runs the variant whose scene.toml is in ``folder``: (folder, settings, overwrite) -> Outcome.
@@ -288,6 +292,14 @@ def _limit(file: Path, spec: Any, data: dict[str, Any]) -> Limit:
                  _count(file, f"{where}.iterations", spec["iterations"], 0))
 
 
+def _resolution_variant(data: dict[str, Any], key: str, value: Any) -> Variant:
+    """The base scene with ``[resolution]`` replaced by ``key = value``."""
+    name = f"{key}={_text(value)}"
+    out = copy.deepcopy(data)
+    out["resolution"] = {key: value}
+    return Variant(name, {f"resolution.{key}": value}, out, f"convergence ({name})")
+
+
 def _limit_variant(data: dict[str, Any], limit: Limit, speed: Any, size: float) -> Variant:
     values = {limit.velocity: speed, limit.size: f"{size:.6g} cm"}
     name = f"v={_text(speed)}/d={_text(values[limit.size])}"
@@ -342,14 +354,23 @@ def load_study(path: str | Path, *, out: str | Path | None = None,
                   jobs if jobs is not None else head.get("jobs", 1))
     modes = [m for m in _MODES if m in raw]
     if len(modes) != 1:
-        raise _fail(file, "<file>", "exactly one of [grid], [[cases]], [ballistic_limit]", modes)
+        raise _fail(file, "<file>", "exactly one of [grid], [[cases]], [ballistic_limit], "
+                    "[convergence]", modes)
     limit = _limit(file, raw[modes[0]], data) if modes == ["ballistic_limit"] else None
     if modes == ["cases"] and (not isinstance(raw["cases"], list) or not raw["cases"]):
         raise _fail(file, "cases", "a non-empty array of tables ([[cases]])", raw["cases"])
-    variants = ([] if limit else _grid(file, raw["grid"], data) if modes == ["grid"]
-                else _variants(file, raw["cases"], data, "cases"))
+    key = None
+    if modes == ["convergence"]:
+        if settings.resolution is not None:
+            raise _fail(file, "study.resolution", "no value in a convergence study (its "
+                        "[convergence] table sets each run's resolution)", settings.resolution)
+        key, values = convergence_study.resolutions(file, raw["convergence"])
+        variants = [_resolution_variant(data, key, v) for v in values]
+    else:
+        variants = ([] if limit else _grid(file, raw["grid"], data) if modes == ["grid"]
+                    else _variants(file, raw["cases"], data, "cases"))
     study = Study(file, scene, data, Path(out or head.get("out", Path("out") / file.stem)),
-                  jobs, settings, variants, limit)
+                  jobs, settings, variants, limit, key)
     brackets = [_limit_variant(data, limit, v, d) for v in limit.velocities
                 for d in (limit.lo, limit.hi)] if limit else []
     _check(study, variants + brackets)
@@ -569,7 +590,8 @@ def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | No
     in tests; by default :func:`subprocess_runner`, each run on its share of the cores, so
     that the runs' threads do not compete for them). Returns the study folder, holding
     ``results.csv`` and, for a ballistic-limit search, ``ballistic_limit.csv`` and
-    ``ballistic_limit.png``.
+    ``ballistic_limit.png``; for a convergence study, ``convergence.json``,
+    ``convergence.csv`` and ``convergence/*.png``.
 
     Raises:
         StudyError: If the study file or any variant is bad (before anything runs).
@@ -583,6 +605,14 @@ def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | No
         if study.limit is None:
             outcomes = list(pool.map(lambda v: _run_one(study, v, runner), study.variants))
             records = list(zip(study.variants, outcomes, strict=True))
+            if study.convergence is not None:
+                key = study.convergence
+                convergence_study.write(study.out, key, [
+                    {"variant": v.name, "value": v.values[f"resolution.{key}"],
+                     "cell_size_cm": convergence_study.run_cell_size(
+                         key, v.values[f"resolution.{key}"], o.summary),
+                     "status": _status(o), "analysis": o.analysis if o.returncode == 0
+                     else None} for v, o in records])
         else:
             limit = study.limit
             found: list[list[tuple[Variant, Outcome]]] = [[] for _ in limit.velocities]

@@ -7,6 +7,7 @@ relative (dimensionless); costs are wall-clock seconds or particle counts.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -50,3 +51,93 @@ def needed_for(target: float, cell_size: npt.ArrayLike, error: npt.ArrayLike,
         return math.nan, math.nan
     h_t = (target / ce) ** (1.0 / p)
     return float(h_t), float(cc * h_t**q)
+
+
+#: Roache's safety factor of the grid-convergence index for a three-resolution study: the
+#: error bar is this times |f_1 - f_extrapolated| (Roache 1998; Celik et al. 2008, ASME).
+GCI_SAFETY = 1.25
+#: Observed orders above this are not believed: three values that nearly agree at the two
+#: finest resolutions can fit any order, and the extrapolation then says nothing.
+MAX_ORDER = 6.0
+
+
+@dataclass(frozen=True)
+class Richardson:
+    """A quantity's convergence from its values at three or more resolutions.
+
+    Attributes:
+        status: "converged" (monotone, order in (0, MAX_ORDER]), "exact" (the same value at
+            the three finest), "oscillating" (changes of opposite sign), "stalled" (no
+            change at one of the two steps), "diverging" (changes grow as the cells
+            shrink), "order out of range" or "too few values". Only "converged" and
+            "exact" carry an extrapolation.
+        order: Observed order p of the three finest resolutions [-] (nan unless fitted).
+        extrapolated: Richardson's value at zero cell size (nan unless converged), in the
+            quantity's unit.
+        error_bar: GCI_SAFETY |f_1 - extrapolated|, f_1 the finest value (0 when exact; nan
+            unless converged), in the quantity's unit.
+        note: What the status rests on, in words.
+    """
+
+    status: str
+    order: float
+    extrapolated: float
+    error_bar: float
+    note: str
+
+
+def richardson(cell_size: npt.ArrayLike, values: npt.ArrayLike) -> Richardson:
+    """Observed order, extrapolated value and error bar from the three finest resolutions.
+
+    For f = f0 + C h^p, the changes e21 = f2 - f1 and e32 = f3 - f2 between the finest three
+    (f1 finest; cell size ratios r21 = h2/h1, r32 = h3/h2, any, not only 2) have the ratio
+    e32 / e21 = r21^p (r32^p - 1) / (r21^p - 1), which rises with p: the order is its root
+    (bisection), as in Celik et al. 2008; the extrapolation is (r21^p f1 - f2) / (r21^p - 1).
+    Changes of opposite sign oscillate and are not fitted; nor are changes that grow as the
+    cells shrink (a ratio below its p -> 0 limit ln r32 / ln r21).
+
+    Args:
+        cell_size: Cell size of each run (any length unit, > 0, all different).
+        values: The quantity at each (non-finite values are left out).
+    """
+    h, f = np.asarray(cell_size, float), np.asarray(values, float)
+    ok = np.isfinite(f) & (h > 0)
+    h, f = h[ok], f[ok]
+    nan = math.nan
+    if h.size < 3 or np.unique(h).size < h.size:
+        return Richardson("too few values", nan, nan, nan,
+                          f"{h.size} runs with distinct cell sizes and a value (3 needed)")
+    order = np.argsort(h)[:3]
+    (h1, h2, h3), (f1, f2, f3) = h[order], f[order]
+    e21, e32 = f2 - f1, f3 - f2
+    if e21 == 0.0 and e32 == 0.0:
+        return Richardson("exact", nan, float(f1), 0.0, "the same value at the three finest")
+    if e21 == 0.0 or e32 == 0.0:
+        return Richardson("stalled", nan, nan, nan, f"changes {e32:.4g} then {e21:.4g} "
+                          f"towards the finest: no trend to fit")
+    if e21 * e32 < 0.0:
+        return Richardson("oscillating", nan, nan, nan,
+                          f"changes {e32:.4g} then {e21:.4g} towards the finest")
+    r21, r32 = h2 / h1, h3 / h2
+    target = math.log(abs(e32 / e21))
+
+    def gap(p: float) -> float:  # ln of the changes' ratio at order p, less the observed
+        return p * math.log(r21) + math.log(math.expm1(p * math.log(r32))
+                                             / math.expm1(p * math.log(r21))) - target
+
+    # The ratio rises with p from ln r32 / ln r21 at p -> 0: below that the changes grow.
+    if target <= math.log(math.log(r32) / math.log(r21)):
+        return Richardson("diverging", nan, nan, nan,
+                          f"the change grows as the cells shrink ({e32:.4g} then {e21:.4g})")
+    if gap(MAX_ORDER) < 0.0:
+        return Richardson("order out of range", nan, nan, nan,
+                          f"observed order above {MAX_ORDER:g}")
+    lo, hi = 0.0, MAX_ORDER
+    for _ in range(100):  # bisection: the ratio is monotone in p
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if gap(max(mid, 1e-300)) < 0.0 else (lo, mid)
+    p = 0.5 * (lo + hi)
+    extrapolated = (r21**p * f1 - f2) / (r21**p - 1.0)
+    return Richardson("converged", float(p), float(extrapolated),
+                      float(GCI_SAFETY * abs(f1 - extrapolated)),
+                      f"order {p:.3g} from the three finest")

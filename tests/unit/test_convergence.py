@@ -5,7 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from hybrid_fx.verification.convergence import needed_for, observed_order, power_fit
+from hybrid_fx.verification.convergence import (
+    GCI_SAFETY,
+    needed_for,
+    observed_order,
+    power_fit,
+    richardson,
+)
 
 H = np.array([0.1, 0.07, 0.05, 0.035])
 
@@ -31,3 +37,42 @@ def test_needed_resolution_and_cost_follow_the_fits():
 def test_an_error_that_does_not_fall_gives_no_answer():
     growing = 0.1 - 1e-4 * H  # larger on finer meshes: p < 0
     assert all(math.isnan(v) for v in needed_for(0.01, H, growing, H**-3))
+
+
+@pytest.mark.parametrize("p", [0.5, 1.0, 2.0, 3.0])
+@pytest.mark.parametrize("h", [[1.0, 0.5, 0.25], [1.0, 0.7, 0.45, 0.3], [0.66, 0.6, 0.3]])
+def test_richardson_recovers_order_and_limit_of_a_power_law(p, h):
+    # Given f = 3 + 2 h^p at any cell-size ratios (even uneven ones), Then the order, the
+    # limit 3 and the error bar 1.25 |f_finest - 3| come back to round-off.
+    h = np.array(h)
+    fit = richardson(h, 3.0 + 2.0 * h**p)
+    assert fit.status == "converged"
+    assert fit.order == pytest.approx(p, rel=1e-9)
+    assert fit.extrapolated == pytest.approx(3.0, abs=1e-9)
+    assert fit.error_bar == pytest.approx(GCI_SAFETY * 2.0 * h.min()**p, rel=1e-6)
+
+
+def test_richardson_reads_only_the_three_finest_and_skips_failed_runs():
+    # A coarse run off the power law and a failed run (nan) change nothing.
+    h = np.array([2.0, 1.0, 0.8, 0.5, 0.25])
+    f = 1.0 - 0.5 * h
+    f[0], f[2] = 40.0, np.nan
+    fit = richardson(h, f)
+    assert fit.status == "converged" and fit.order == pytest.approx(1.0)
+    assert fit.extrapolated == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("values, status", [
+    ([5.0, 5.0, 5.0], "exact"),
+    ([3.0, 3.5, 3.2], "oscillating"),       # changes of opposite sign
+    ([3.0, 3.0, 3.2], "stalled"),           # no change at the finest: not a trend
+    ([1.0, 2.0, 2.5], "diverging"),         # the finest change is the largest
+    ([3.0, 3.0 + 1e-9, 4.0], "order out of range"),
+    ([1.0, 2.0], "too few values"),
+])
+def test_richardson_says_why_it_does_not_fit(values, status):
+    h = [0.25, 0.5, 1.0][:len(values)]
+    fit = richardson(h, values)
+    assert fit.status == status
+    assert (fit.status == "exact") == np.isfinite(fit.extrapolated)
+    assert fit.note

@@ -1,0 +1,173 @@
+"""The ``[convergence]`` mode of ``hybrid-fx study``: one scene at three or more resolutions.
+
+```toml
+[convergence]
+cell_size = ["2 mm", "1.4 mm", "1 mm"]     # or: cells_through_thinnest = [2, 3, 4]
+```
+
+Each value is a variant of the base scene with that ``[resolution]`` and runs as every
+study variant does (its own folder, resumed where it stopped). Then every quantity of the
+runs' ``analysis.json`` gets its observed order, Richardson's extrapolated value and an error
+bar (:func:`hybrid_fx.verification.convergence.richardson`), or the reason it has none
+(oscillating, diverging): ``convergence.json``, ``convergence.csv`` and one plot per
+quantity in ``convergence/``. Yes/no answers (is the wall perforated?) are reported per
+resolution with whether the finest two agree. Cell sizes in cm.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+from hybrid_fx.units import Dimension, UnitError, parse_quantity
+from hybrid_fx.verification.convergence import richardson
+
+#: The keys of [convergence]: exactly one, naming the [resolution] setting varied.
+KEYS = ("cell_size", "cells_through_thinnest")
+#: Resolutions needed for an order and an extrapolation.
+MIN_RESOLUTIONS = 3
+
+
+def resolutions(file: Path, spec: Any) -> tuple[str, list[Any]]:
+    """The varied [resolution] key and its values, validated; raises StudyError."""
+    from hybrid_fx.solvers.study import _fail
+
+    if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in KEYS:
+        raise _fail(file, "convergence", f"a table with exactly one of the keys {list(KEYS)}",
+                    spec)
+    key, values = next(iter(spec.items()))
+    where = f"convergence.{key}"
+    if not isinstance(values, list) or len(values) < MIN_RESOLUTIONS:
+        raise _fail(file, where, f"a list of at least {MIN_RESOLUTIONS} values", values)
+    sizes = []
+    for k, v in enumerate(values):
+        if key == "cells_through_thinnest":
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise _fail(file, f"{where}[{k}]", "an integer >= 1", v)
+            sizes.append(1.0 / v)
+        else:
+            try:
+                size = parse_quantity(v, Dimension.LENGTH)
+            except UnitError as err:
+                raise _fail(file, f"{where}[{k}]", str(err), v) from None
+            if not size > 0:
+                raise _fail(file, f"{where}[{k}]", "a positive length", v)
+            sizes.append(size)
+    if len(set(sizes)) < len(sizes):
+        raise _fail(file, where, "different resolutions", values)
+    return key, values
+
+
+def run_cell_size(key: str, value: Any, summary: dict[str, Any]) -> float:
+    """The cell size [cm] of one run: as asked, or the bodies' median cells as meshed."""
+    if key == "cell_size":
+        return parse_quantity(value, Dimension.LENGTH)
+    medians = sorted(b["median"] for b in summary.get("cell_sizes_cm", {}).values())
+    return float(medians[len(medians) // 2]) if medians else math.nan
+
+
+def _leaves(value: Any, prefix: str = "") -> dict[str, Any]:
+    """The leaves of a JSON tree by dotted path (``wall.hole_major_mm``, ``layers.0.name``)."""
+    if isinstance(value, dict | list):
+        items = value.items() if isinstance(value, dict) else enumerate(value)
+        return {k: x for key, v in items
+                for k, x in _leaves(v, f"{prefix}.{key}" if prefix else str(key)).items()}
+    return {prefix: value}
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def quantities(runs: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Each analysis quantity's values across the runs and their convergence.
+
+    Args:
+        runs: One dict per resolution: ``cell_size_cm`` and ``analysis`` (None if the run
+            failed).
+    """
+    leaves = [_leaves(r["analysis"]) if r["analysis"] is not None else {} for r in runs]
+    names = list(dict.fromkeys(k for leaf in leaves for k in leaf))
+    h = [r["cell_size_cm"] for r in runs]
+    out: dict[str, dict[str, Any]] = {}
+    for name in names:
+        values = [leaf.get(name) for leaf in leaves]
+        given = [v for v in values if v is not None]
+        if given and all(_is_number(v) for v in given):
+            fit = richardson(h, [math.nan if v is None else float(v) for v in values])
+            out[name] = {"values": values, "status": fit.status, "order": _num(fit.order),
+                         "extrapolated": _num(fit.extrapolated),
+                         "error_bar": _num(fit.error_bar), "note": fit.note}
+        elif given and all(isinstance(v, bool) for v in given):
+            out[name] = {"values": values, **_call(h, values)}
+    return out
+
+
+def _call(h: list[float], values: list[Any]) -> dict[str, Any]:
+    """A yes/no answer across resolutions: does it hold at the finest two?"""
+    known = sorted((hk, v) for hk, v in zip(h, values, strict=True) if v is not None)
+    if len(known) < 2:
+        return {"status": "too few values", "note": f"{len(known)} runs with an answer"}
+    if len({v for _, v in known}) == 1:
+        return {"status": "same at every resolution", "note": f"{known[0][1]} throughout"}
+    if known[0][1] == known[1][1]:
+        return {"status": "same at the finest two", "note": f"{known[0][1]} at the finest two, "
+                f"not at the coarser"}
+    return {"status": "changes at the finest", "note": f"{known[1][1]} then {known[0][1]} "
+            f"at the finest: not converged"}
+
+
+def _num(x: float) -> float | None:
+    return None if math.isnan(x) else float(f"{x:.12g}")
+
+
+def _file_name(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]", "_", name) + ".png"
+
+
+def write(out: Path, key: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Write convergence.json, convergence.csv and convergence/*.png; returns the JSON."""
+    from hybrid_fx.solvers.study import _write_csv
+
+    found = quantities(runs)
+    result = {"varied": f"resolution.{key}",
+              "resolutions": [{k: r[k] for k in ("variant", "value", "cell_size_cm", "status")}
+                              for r in runs],
+              "quantities": found}
+    (out / "convergence.json").write_text(json.dumps(result, indent=2))
+    rows = []
+    for name, q in found.items():
+        row = {"quantity": name, "status": q["status"], "order": q.get("order", ""),
+               "extrapolated": q.get("extrapolated", ""), "error_bar": q.get("error_bar", ""),
+               "note": q["note"]}
+        for r, v in zip(runs, q["values"], strict=True):
+            row[f"h={r['cell_size_cm']:.6g} cm"] = "" if v is None else v
+        rows.append({k: ("" if v is None else v) for k, v in row.items()})
+    _write_csv(out / "convergence.csv", rows)
+    folder = out / "convergence"
+    folder.mkdir(exist_ok=True)
+    for name, q in found.items():
+        if any(_is_number(v) for v in q["values"]):
+            plot(folder / _file_name(name), name, [r["cell_size_cm"] for r in runs], q)
+    return result
+
+
+def plot(path: Path, name: str, h: list[float], q: dict[str, Any]) -> None:
+    """One quantity against cell size [mm], with the extrapolation and its band at h = 0."""
+    from matplotlib.figure import Figure
+
+    pts = sorted((10.0 * hk, v) for hk, v in zip(h, q["values"], strict=True) if _is_number(v))
+    fig = Figure(figsize=(5, 3.6), layout="constrained")
+    ax = fig.add_subplot()
+    ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label="runs")
+    if q.get("extrapolated") is not None:
+        ax.errorbar([0.0], [q["extrapolated"]], yerr=[q["error_bar"] or 0.0], fmt="s",
+                    capsize=5, color="C3", label=f"extrapolated (order {q['order'] or 0:.2g})"
+                    if q.get("order") is not None else "extrapolated")
+    ax.set(xlabel="cell size [mm]", ylabel=name, title=f"{name}: {q['status']}")
+    ax.set_xlim(left=-0.05 * max(p[0] for p in pts))
+    ax.legend(fontsize="small")
+    fig.savefig(path, dpi=110)

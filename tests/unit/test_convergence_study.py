@@ -1,0 +1,103 @@
+"""The convergence mode of ``hybrid-fx study`` with a fake runner whose answers are known."""
+
+import csv
+import json
+import threading
+import tomllib
+
+import pytest
+
+from hybrid_fx.solvers.study import Outcome, StudyError, load_study, run_study
+from tests.unit.test_study import write
+
+
+class PowerLawRunner:
+    """Analysis values that are known functions of the cell size h [cm] the scene asks for.
+
+    The hole converges at order 2 to 47 mm, the debris speed at order 1 to 7.8 km/s, the
+    hole count oscillates, the bulge is the same everywhere, and the wall is perforated only
+    below 0.15 cm.
+    """
+
+    def __init__(self):
+        self.calls = []
+        self.lock = threading.Lock()
+
+    def __call__(self, folder, settings, overwrite):
+        res = tomllib.loads((folder / "scene.toml").read_text())["resolution"]
+        if "cell_size" in res:
+            h = float(res["cell_size"].split()[0]) * 0.1  # given in mm
+        else:
+            h = 0.254 / res["cells_through_thinnest"]
+        with self.lock:
+            self.calls.append(folder.name)
+        summary = {"status": "completed", "particles": int(1 / h**3), "steps": 10,
+                   "wall_s": 1.0 / h, "energy_rel_error": 1e-3,
+                   "cell_sizes_cm": {"wall": {"median": h, "min": 0.9 * h},
+                                     "bumper": {"median": 1.1 * h, "min": h}}}
+        wiggle = {0.2: 0.0, 0.14: 2.0, 0.1: 1.0}.get(round(h, 3), 0.0)
+        analysis = {"wall": {"perforated": h < 0.15, "hole_major_mm": 47.0 - 200.0 * h**2,
+                             "bulge_mm": 6.6, "perforations": 9 + wiggle},
+                    "debris": {"leading_edge_speed_km_s": 7.8 + 3.0 * h}}
+        return Outcome(0, summary, analysis)
+
+
+def test_convergence_study_fits_each_quantity_and_resumes(tmp_path):
+    runner = PowerLawRunner()
+    study = write(tmp_path, '[convergence]\ncell_size = ["2 mm", "1.4 mm", "1 mm"]\n')
+    out = run_study(study, jobs=2, runner=runner)
+    assert sorted(runner.calls) == sorted(["cell_size=2mm", "cell_size=1.4mm", "cell_size=1mm"])
+    result = json.loads((out / "convergence.json").read_text())
+    q = result["quantities"]
+    hole = q["wall.hole_major_mm"]
+    assert hole["status"] == "converged"
+    assert hole["order"] == pytest.approx(2.0)
+    assert hole["extrapolated"] == pytest.approx(47.0)
+    assert hole["error_bar"] == pytest.approx(1.25 * 200.0 * 0.1**2)
+    speed = q["debris.leading_edge_speed_km_s"]
+    assert speed["order"] == pytest.approx(1.0) and speed["extrapolated"] == pytest.approx(7.8)
+    assert q["wall.perforations"]["status"] == "oscillating"
+    assert q["wall.perforations"]["extrapolated"] is None
+    assert q["wall.bulge_mm"]["status"] == "exact"
+    assert q["wall.perforated"]["status"] == "same at the finest two"
+    assert [r["cell_size_cm"] for r in result["resolutions"]] == pytest.approx([0.2, 0.14, 0.1])
+    with open(out / "convergence.csv", newline="") as f:
+        rows = {r["quantity"]: r for r in csv.DictReader(f)}
+    assert set(rows) == set(q) and float(rows["wall.hole_major_mm"]["order"]) == pytest.approx(2)
+    pictures = sorted(p.name for p in (out / "convergence").iterdir())
+    assert pictures == sorted(f"{k}.png" for k, v in q.items() if k != "wall.perforated")
+    run_study(study, runner=runner)  # all done: nothing reruns, the fit is written again
+    assert len(runner.calls) == 3
+
+
+def test_cells_through_thinnest_takes_the_cell_size_as_meshed(tmp_path):
+    # The cell size of a run is the bodies' median as the summary reports it (here the
+    # larger median of two bodies, 1.1 h), so the order is the same and h = 0 the limit.
+    out = run_study(write(tmp_path, "[convergence]\ncells_through_thinnest = [2, 3, 4, 6]\n"),
+                    runner=PowerLawRunner())
+    result = json.loads((out / "convergence.json").read_text())
+    assert [r["cell_size_cm"] for r in result["resolutions"]] == pytest.approx(
+        [1.1 * 0.254 / n for n in (2, 3, 4, 6)])
+    hole = result["quantities"]["wall.hole_major_mm"]
+    assert hole["order"] == pytest.approx(2.0) and hole["extrapolated"] == pytest.approx(47.0)
+
+
+@pytest.mark.parametrize("table, message", [
+    ("[convergence]\ncell_size = [\"2 mm\", \"1 mm\"]\n", "at least 3 values"),
+    ("[convergence]\ncell_size = [\"2 mm\", \"1 mm\", \"0.2 cm\"]\n", "different resolutions"),
+    ("[convergence]\ncell_size = [\"2 mm\", \"1 kg\", \"0.5 mm\"]\n", "convergence.cell_size[1]"),
+    ("[convergence]\ncells_through_thinnest = [2, 3, 0]\n", "an integer >= 1"),
+    ("[convergence]\ncell_size = [\"2 mm\", \"1 mm\", \"0.5 mm\"]\ncells_through_thinnest = "
+     "[2, 3, 4]\n", "exactly one of the keys"),
+    ("[convergence]\nspacing = [1, 2, 3]\n", "exactly one of the keys"),
+])
+def test_bad_convergence_tables_are_rejected(tmp_path, table, message):
+    with pytest.raises(StudyError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        load_study(write(tmp_path, table))
+
+
+def test_a_fixed_resolution_for_every_run_is_refused(tmp_path):
+    path = write(tmp_path, '[convergence]\ncell_size = ["2 mm", "1.4 mm", "1 mm"]\n')
+    path.write_text(path.read_text().replace("[study]\n", "[study]\nresolution = 2\n"))
+    with pytest.raises(StudyError, match="study.resolution"):
+        load_study(path)
