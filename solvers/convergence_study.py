@@ -171,3 +171,68 @@ def plot(path: Path, name: str, h: list[float], q: dict[str, Any]) -> None:
     ax.set_xlim(left=-0.05 * max(p[0] for p in pts))
     ax.legend(fontsize="small")
     fig.savefig(path, dpi=110)
+
+
+def write_limits(out: Path, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """A ballistic-limit search at each resolution: the limits, their extrapolation, a plot.
+
+    ``rows``: one per (resolution, speed), the search's ``ballistic_limit.csv`` row with
+    ``resolution`` and ``cell_size_cm``. Writes ``ballistic_limit.csv`` (those rows),
+    ``ballistic_limit_convergence.csv`` (per speed: the critical size at each resolution, its
+    order, extrapolation and error bar) and ``ballistic_limit.png``. The error bar of an
+    extrapolated limit is the GCI error bar plus the finest search's bracket half-width (the
+    bisection's own uncertainty, which the extrapolation does not remove). Returns the
+    convergence rows.
+    """
+    from hybrid_fx.solvers.study import _write_csv
+
+    _write_csv(out / "ballistic_limit.csv", rows)
+    speeds = list(dict.fromkeys(r["velocity_km_s"] for r in rows))
+    found = []
+    for speed in speeds:
+        mine = sorted((r for r in rows if r["velocity_km_s"] == speed),
+                      key=lambda r: r["cell_size_cm"])
+        h = [r["cell_size_cm"] for r in mine]
+        d = [r["d_limit_cm"] if _is_number(r["d_limit_cm"]) else math.nan for r in mine]
+        fit = richardson(h, d)
+        finest = next((r for r in mine if _is_number(r["d_limit_cm"])), None)
+        bar = (fit.error_bar + float(finest["error_cm"])
+               if finest is not None and math.isfinite(fit.error_bar) else math.nan)
+        row: dict[str, Any] = {"velocity_km_s": speed, "status": fit.status,
+                               "order": _num(fit.order), "d_extrapolated_cm": _num(
+                                   fit.extrapolated), "error_bar_cm": _num(bar),
+                               "note": fit.note}
+        for r, dk in zip(mine, d, strict=True):
+            row[f"d_cm at h={r['cell_size_cm']:.6g} cm"] = _num(dk)
+        found.append({k: "" if v is None else v for k, v in row.items()})
+    _write_csv(out / "ballistic_limit_convergence.csv", found)
+    plot_limits(out / "ballistic_limit.png", rows, found)
+    return found
+
+
+def plot_limits(path: Path, rows: list[dict[str, Any]], fits: list[dict[str, Any]]) -> None:
+    """Critical size [cm] against speed [km/s] at each resolution and extrapolated, banded."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6, 4), layout="constrained")
+    ax = fig.add_subplot()
+    for k, h in enumerate(sorted({r["cell_size_cm"] for r in rows}, reverse=True)):
+        done = sorted((r for r in rows if r["cell_size_cm"] == h and _is_number(r["d_limit_cm"])),
+                      key=lambda r: r["velocity_km_s"])
+        ax.errorbar([r["velocity_km_s"] for r in done], [r["d_limit_cm"] for r in done],
+                    yerr=[r["error_cm"] for r in done], fmt="o-", capsize=3, color=f"C{k}",
+                    alpha=0.7, label=f"cells {10 * h:.3g} mm")
+    ext = sorted((f for f in fits if f["d_extrapolated_cm"] != ""),
+                 key=lambda f: f["velocity_km_s"])
+    if ext:
+        v = [f["velocity_km_s"] for f in ext]
+        d = [f["d_extrapolated_cm"] for f in ext]
+        bar = [f["error_bar_cm"] for f in ext]
+        ax.fill_between(v, [a - b for a, b in zip(d, bar, strict=True)],
+                        [a + b for a, b in zip(d, bar, strict=True)], color="C3", alpha=0.2)
+        ax.errorbar(v, d, yerr=bar, fmt="s-", color="C3", capsize=4,
+                    label="extrapolated to zero cell size")
+    ax.set(xlabel="impact speed [km/s]", ylabel="ballistic-limit size [cm]",
+           title="ballistic limit at each resolution (bars: bracket, band: error bar)")
+    ax.legend(fontsize="small")
+    fig.savefig(path, dpi=120)

@@ -108,8 +108,8 @@ class Study:
     settings: Settings
     variants: list[Variant]
     limit: Limit | None
-    #: The [resolution] key a convergence study varies (None: not a convergence study).
-    convergence: str | None = None
+    #: The [resolution] key a convergence study varies and its values (None: not one).
+    convergence: tuple[str, list[Any]] | None = None
 
 
 #: Runs the variant whose scene.toml is in ``folder``: (folder, settings, overwrite) -> Outcome.
@@ -300,10 +300,20 @@ def _resolution_variant(data: dict[str, Any], key: str, value: Any) -> Variant:
     return Variant(name, {f"resolution.{key}": value}, out, f"convergence ({name})")
 
 
-def _limit_variant(data: dict[str, Any], limit: Limit, speed: Any, size: float) -> Variant:
+def _limit_variant(data: dict[str, Any], limit: Limit, speed: Any, size: float,
+                   prefix: str = "") -> Variant:
     values = {limit.velocity: speed, limit.size: f"{size:.6g} cm"}
-    name = f"v={_text(speed)}/d={_text(values[limit.size])}"
+    name = f"{prefix}v={_text(speed)}/d={_text(values[limit.size])}"
     return Variant(name, values, _with(data, values), f"ballistic_limit ({name})")
+
+
+def _limit_scenes(study: Study) -> list[tuple[str, dict[str, Any]]]:
+    """(folder prefix, base scene) of each resolution a ballistic-limit search runs at."""
+    if study.convergence is None:
+        return [("", study.data)]
+    key, values = study.convergence
+    return [(f"{v.name}/", v.data) for v in (_resolution_variant(study.data, key, x)
+                                             for x in values)]
 
 
 def _check(study: Study, variants: list[Variant]) -> None:
@@ -353,26 +363,28 @@ def load_study(path: str | Path, *, out: str | Path | None = None,
     jobs = _count(file, "--jobs" if jobs is not None else "study.jobs",
                   jobs if jobs is not None else head.get("jobs", 1))
     modes = [m for m in _MODES if m in raw]
-    if len(modes) != 1:
+    if len(modes) != 1 and modes != ["ballistic_limit", "convergence"]:
         raise _fail(file, "<file>", "exactly one of [grid], [[cases]], [ballistic_limit], "
-                    "[convergence]", modes)
-    limit = _limit(file, raw[modes[0]], data) if modes == ["ballistic_limit"] else None
+                    "[convergence] (or [ballistic_limit] with [convergence])", modes)
+    limit = _limit(file, raw["ballistic_limit"], data) if "ballistic_limit" in modes else None
     if modes == ["cases"] and (not isinstance(raw["cases"], list) or not raw["cases"]):
         raise _fail(file, "cases", "a non-empty array of tables ([[cases]])", raw["cases"])
-    key = None
-    if modes == ["convergence"]:
+    levels = None
+    if "convergence" in modes:
         if settings.resolution is not None:
             raise _fail(file, "study.resolution", "no value in a convergence study (its "
                         "[convergence] table sets each run's resolution)", settings.resolution)
-        key, values = convergence_study.resolutions(file, raw["convergence"])
-        variants = [_resolution_variant(data, key, v) for v in values]
+        levels = convergence_study.resolutions(file, raw["convergence"])
+    if modes == ["convergence"]:
+        assert levels is not None
+        variants = [_resolution_variant(data, levels[0], v) for v in levels[1]]
     else:
         variants = ([] if limit else _grid(file, raw["grid"], data) if modes == ["grid"]
                     else _variants(file, raw["cases"], data, "cases"))
     study = Study(file, scene, data, Path(out or head.get("out", Path("out") / file.stem)),
-                  jobs, settings, variants, limit, key)
-    brackets = [_limit_variant(data, limit, v, d) for v in limit.velocities
-                for d in (limit.lo, limit.hi)] if limit else []
+                  jobs, settings, variants, limit, levels)
+    brackets = [_limit_variant(d, limit, v, size, prefix) for prefix, d in _limit_scenes(study)
+                for v in limit.velocities for size in (limit.lo, limit.hi)] if limit else []
     _check(study, variants + brackets)
     if settings.ranks > 1 and _mpirun() is None:
         raise _fail(file, "study.ranks", "1, as no mpirun was found", settings.ranks)
@@ -469,10 +481,17 @@ def _run_one(study: Study, variant: Variant, runner: Runner) -> Outcome:
 
 
 def _search(study: Study, limit: Limit, speed: Any, runner: Runner,
-            records: list[tuple[Variant, Outcome]]) -> dict[str, Any]:
-    """Bracket then bisect the perforating size at one speed; one ballistic_limit.csv row."""
+            records: list[tuple[Variant, Outcome]], scene: tuple[str, dict[str, Any]] = ("", {})
+            ) -> dict[str, Any]:
+    """Bracket then bisect the perforating size at one speed; one ballistic_limit.csv row.
+
+    ``scene``: the folder prefix and base scene of the resolution searched at (default: the
+    study's scene).
+    """
+    prefix, data = scene if scene[1] else ("", study.data)
+
     def perforated(size: float) -> bool | None:
-        variant = _limit_variant(study.data, limit, speed, size)
+        variant = _limit_variant(data, limit, speed, size, prefix)
         outcome = _run_one(study, variant, runner)
         records.append((variant, outcome))
         wall = (outcome.analysis or {}).get("wall")
@@ -606,7 +625,7 @@ def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | No
             outcomes = list(pool.map(lambda v: _run_one(study, v, runner), study.variants))
             records = list(zip(study.variants, outcomes, strict=True))
             if study.convergence is not None:
-                key = study.convergence
+                key = study.convergence[0]
                 convergence_study.write(study.out, key, [
                     {"variant": v.name, "value": v.values[f"resolution.{key}"],
                      "cell_size_cm": convergence_study.run_cell_size(
@@ -615,12 +634,28 @@ def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | No
                      else None} for v, o in records])
         else:
             limit = study.limit
-            found: list[list[tuple[Variant, Outcome]]] = [[] for _ in limit.velocities]
-            rows = list(pool.map(lambda v, r: _search(study, limit, v, runner, r),
-                                 limit.velocities, found))
+            searches = [(scene, v) for scene in _limit_scenes(study) for v in limit.velocities]
+            found: list[list[tuple[Variant, Outcome]]] = [[] for _ in searches]
+            rows = list(pool.map(lambda job, r: _search(study, limit, job[1], runner, r,
+                                                        job[0]), searches, found))
             records = [rec for part in found for rec in part]
-            _write_csv(study.out / "ballistic_limit.csv", rows)
-            plot_limit(study.out / "ballistic_limit.png", rows)
+            if study.convergence is None:
+                _write_csv(study.out / "ballistic_limit.csv", rows)
+                plot_limit(study.out / "ballistic_limit.png", rows)
+            else:
+                key, values = study.convergence
+
+                def cell(x: Any) -> float:  # as meshed: any run of that resolution says
+                    head = f"{key}={_text(x)}/"
+                    return convergence_study.run_cell_size(key, x, next(
+                        (o.summary for v, o in records if v.name.startswith(head)
+                         and o.summary), {}))
+
+                cells = {str(x): cell(x) for x in values}
+                convergence_study.write_limits(study.out, [
+                    {"resolution": x, "cell_size_cm": cells[str(x)], **row}
+                    for row, x in zip(rows, [x for x in values for _ in limit.velocities],
+                                      strict=True)])
     finally:  # on Ctrl-C, start no more runs
         pool.shutdown(cancel_futures=True)
     write_results(study.out / "results.csv", records)

@@ -101,3 +101,57 @@ def test_a_fixed_resolution_for_every_run_is_refused(tmp_path):
     path.write_text(path.read_text().replace("[study]\n", "[study]\nresolution = 2\n"))
     with pytest.raises(StudyError, match="study.resolution"):
         load_study(path)
+
+
+class ShrinkingLimitRunner:
+    """The wall is perforated by a sphere above 0.2 + 0.5 h^2 cm at 5 km/s and 0.1 + h at 7."""
+
+    def __init__(self):
+        self.calls = 0
+        self.lock = threading.Lock()
+
+    def __call__(self, folder, settings, overwrite):
+        scene = tomllib.loads((folder / "scene.toml").read_text())
+        h = float(scene["resolution"]["cell_size"].split()[0]) * 0.1
+        ball = scene["bodies"][1]
+        d = float(ball["diameter"].split()[0])
+        limit = 0.2 + 0.5 * h**2 if ball["velocity"]["speed"] == "5 km/s" else 0.1 + h
+        with self.lock:
+            self.calls += 1
+        summary = {"status": "completed", "particles": 100, "steps": 10, "wall_s": 0.5,
+                   "energy_rel_error": 1e-3}
+        return Outcome(0, summary, {"wall": {"perforated": d > limit}})
+
+
+def test_ballistic_limit_at_each_resolution_is_extrapolated_with_its_band(tmp_path):
+    study = write(tmp_path, """
+[ballistic_limit]
+velocity = "bodies[1].velocity.speed"
+velocities = ["5 km/s", "7 km/s"]
+size = "bodies[1].diameter"
+lo = "0.05 cm"
+hi = "0.6 cm"
+iterations = 14
+[convergence]
+cell_size = ["2 mm", "1.4 mm", "1 mm"]
+""")
+    runner = ShrinkingLimitRunner()
+    out = run_study(study, jobs=2, runner=runner)
+    with open(out / "ballistic_limit.csv", newline="") as f:
+        limits = list(csv.DictReader(f))
+    assert len(limits) == 6 and {r["resolution"] for r in limits} == {"2 mm", "1.4 mm", "1 mm"}
+    for r in limits:
+        h = float(r["cell_size_cm"])
+        exact = 0.2 + 0.5 * h**2 if r["velocity"] == "5 km/s" else 0.1 + h
+        assert abs(float(r["d_limit_cm"]) - exact) <= float(r["error_cm"])
+    with open(out / "ballistic_limit_convergence.csv", newline="") as f:
+        fits = {float(r["velocity_km_s"]): r for r in csv.DictReader(f)}
+    for speed, order, limit in ((5.0, 2.0, 0.2), (7.0, 1.0, 0.1)):
+        fit = fits[speed]
+        assert fit["status"] == "converged"
+        assert float(fit["order"]) == pytest.approx(order, rel=0.02)
+        assert abs(float(fit["d_extrapolated_cm"]) - limit) < float(fit["error_bar_cm"])
+    assert (out / "ballistic_limit.png").stat().st_size > 0
+    calls = runner.calls
+    run_study(study, runner=runner)  # resumed: every run of every search was done
+    assert runner.calls == calls
