@@ -137,6 +137,27 @@ def plate_columns(corners: Array, plate: PlateInfo) -> tuple[npt.NDArray[np.int6
     return labels.astype(np.int64), centre, np.bincount(labels, width, m) / count
 
 
+def region_frame(uv: Array, width: Array) -> tuple[Array, Array, Array]:
+    """Middle (2,), principal axes (2, 2, as columns, major first) and sizes (2,) [cm].
+
+    Of columns with in-plane centres uv [cm] and cell widths [cm]: a size is the extent of the
+    centres along its axis plus the mean cell width; the middle is the middle of those
+    extents. Raises ValueError for no columns.
+    """
+    if len(uv) == 0:
+        raise ValueError("region_frame: no columns")
+    mean = uv.mean(axis=0)
+    d = uv - mean
+    _, axes = np.linalg.eigh(d.T @ d)
+    axes = axes[:, ::-1]  # largest spread first
+    proj = d @ axes
+    lo, hi = proj.min(axis=0), proj.max(axis=0)
+    size = hi - lo + float(width.mean())
+    if size[1] > size[0]:  # (equal spreads: the extents decide which axis is the major)
+        axes, size, lo, hi = axes[:, ::-1], size[::-1], lo[::-1], hi[::-1]
+    return mean + axes @ (0.5 * (lo + hi)), axes, size
+
+
 def region_axes(uv: Array, width: Array) -> tuple[float, float]:
     """Major and minor size [cm] of columns (in-plane centres uv [cm], cell widths [cm]).
 
@@ -144,11 +165,8 @@ def region_axes(uv: Array, width: Array) -> tuple[float, float]:
     """
     if len(uv) == 0:
         return 0.0, 0.0
-    d = uv - uv.mean(axis=0)
-    _, axes = np.linalg.eigh(d.T @ d)
-    proj = d @ axes
-    size = proj.max(axis=0) - proj.min(axis=0) + float(width.mean())
-    return float(size.max()), float(size.min())
+    _, _, size = region_frame(uv, width)
+    return float(size[0]), float(size[1])
 
 
 def linked(uv: Array, radius: Array) -> npt.NDArray[np.int64]:
@@ -180,6 +198,19 @@ def clusters(uv: Array, width: Array) -> npt.NDArray[np.int64]:
     return linked(uv, 1.5 * width)
 
 
+def hole_columns(labels: npt.NDArray[np.int64], centre: Array, width: Array,
+                 intact: npt.NDArray[np.bool_]
+                 ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64], npt.NDArray[np.bool_]]:
+    """The perforated columns, their touching sets and the hole (the largest set's columns)."""
+    m = len(centre)
+    perforated = np.bincount(labels, ~intact, m) == np.bincount(labels, minlength=m)
+    sets = clusters(centre[perforated], width[perforated])
+    hole = np.zeros(m, dtype=bool)
+    if sets.size:
+        hole[np.flatnonzero(perforated)[sets == np.argmax(np.bincount(sets))]] = True
+    return perforated, sets, hole
+
+
 def plate_damage(labels: npt.NDArray[np.int64], centre: Array, width: Array,
                  intact: npt.NDArray[np.bool_]) -> dict[str, Any]:
     """Perforation, hole and damaged-region sizes [mm] and element counts of one plate.
@@ -189,12 +220,8 @@ def plate_damage(labels: npt.NDArray[np.int64], centre: Array, width: Array,
     """
     m = len(centre)
     failed = np.bincount(labels, ~intact, m)
-    perforated = failed == np.bincount(labels, minlength=m)
+    perforated, sets, hole = hole_columns(labels, centre, width, intact)
     damaged = failed > 0
-    sets = clusters(centre[perforated], width[perforated])
-    hole = np.zeros(m, dtype=bool)
-    if sets.size:
-        hole[np.flatnonzero(perforated)[sets == np.argmax(np.bincount(sets))]] = True
     hole_mm = [10.0 * a for a in region_axes(centre[hole], width[hole])]
     # A region that reaches the plate's outermost columns is cut off by the plate's size:
     # the measured extent is then a lower bound (make the plate larger).
@@ -328,7 +355,8 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True) -> 
         AnalysisError: If a file is missing or malformed (nothing is written then).
     """
     out = Path(out_dir)
-    plates = read_plates(out / "summary.json", _read_summary(out / "summary.json"))
+    summary = _read_summary(out / "summary.json")
+    plates = read_plates(out / "summary.json", summary)
     ppath, epath = out / "particles.h5", out / "elements.h5"
     psteps, esteps = _steps(ppath), _steps(epath)
     if len(esteps) != len(psteps) or not -len(psteps) <= frame < len(psteps):
@@ -340,7 +368,7 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True) -> 
     (_, e0), (_, ek) = _read(epath, esteps[0], fields), _read(epath, esteps[k], fields)
     results, views = [], []
     for plate in plates:
-        (key0, corners0, _), (key, corners, d) = _of(e0, plate), _of(ek, plate)
+        (key0, corners0, _), (key, corners, _) = _of(e0, plate), _of(ek, plate)
         intact = np.isin(key0, key)
         if (len(key0) == 0 and plate.role == "wall") or np.count_nonzero(intact) != len(key):
             raise AnalysisError(f"{epath}: expected elements of '{plate.name}' (body "
@@ -356,12 +384,12 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True) -> 
             disp = np.zeros((len(key0), 3))
             disp[row] = corners.mean(axis=1) - corners0[row].mean(axis=1)
             results[-1]["bulge_mm"] = 10.0 * bulge_height(labels, disp, intact, plate.normal)
-        views.append((plate, corners, d))
+        views.append(PlateView(plate, labels, centre, width, intact, corners0))
     result = {"frame": k, "time_us": time_us, "wall": results[-1], "layers": results[:-1],
               "debris": _debris(ppath, psteps[:k + 1], plates)}
     try:
         if pictures:
-            _pictures(out, views)
+            _pictures(out, views, scene=str(summary.get("scene", out.name)), time_us=time_us)
         (out / "analysis.json").write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
     except OSError as err:
         raise AnalysisError(f"{out}: expected a writable folder, found {err}") from None
@@ -390,17 +418,47 @@ def _debris(ppath: Path, steps: list[str], plates: list[PlateInfo]) -> dict[str,
         "time_us": t}
 
 
-def _pictures(out: Path, views: list[tuple[PlateInfo, Array, Array]]) -> None:
-    """Render the wall from the front and from behind, each layer from the front (PNG)."""
-    from hybrid_fx.output import VTK_HEX, element_picture
+@dataclass(frozen=True)
+class PlateView:
+    """What a plate's pictures need: its columns and which of its elements are intact."""
 
-    for plate, corners, d in views:
+    plate: PlateInfo
+    labels: npt.NDArray[np.int64]
+    centre: Array
+    width: Array
+    intact: npt.NDArray[np.bool_]
+    corners0: Array  # reference corners (n, 8, 3) [cm]
+
+    @property
+    def depth(self) -> Array:
+        """Each element's reference centroid along the normal [cm] (larger: nearer the front)."""
+        return (self.corners0.mean(axis=1) - self.plate.center) @ self.plate.normal
+
+    @property
+    def extent(self) -> Array:
+        """Each column's mean in-plane extent (m, 2) [cm] along the plate's in-plane axes."""
+        n, m = len(self.labels), len(self.centre)
+        cuv = self.plate.in_plane(self.corners0.reshape(-1, 3)).reshape(n, 8, 2)
+        e = cuv.max(axis=1) - cuv.min(axis=1)
+        count = np.bincount(self.labels, minlength=m)
+        return np.stack([np.bincount(self.labels, e[:, j], m) / count for j in (0, 1)], axis=1)
+
+
+def _pictures(out: Path, views: list[PlateView], *, scene: str, time_us: float) -> None:
+    """Map the wall from the front and from behind, each layer from the front (PNG)."""
+    from hybrid_fx.plate_pictures import column_states, plate_map
+
+    for view in views:
+        plate = view.plate
+        if not len(view.labels):
+            continue
         name = re.sub(r"[^A-Za-z0-9_.-]", "_", plate.name) + "_damage.png"
-        shots = (zip(WALL_PICTURES, (1.0, -1.0), strict=True) if plate.role == "wall" else
-                 [(f"layer_{name}" if name in WALL_PICTURES else name, 1.0)])
-        for file, side in shots if len(corners) else ():
-            # VTK_HEX is its own inverse: it takes the files' VTK order to DOLFINx order
-            element_picture(out / file, corners[:, VTK_HEX], d, label="damage d",
-                            view_normal=tuple(side * plate.normal),  # type: ignore[arg-type]
-                            view_up=tuple(np.cross(plate.normal, plate.in_plane_x)),  # type: ignore
-                            parallel=True)
+        shots = (zip(WALL_PICTURES, ("front", "back"), strict=True) if plate.role == "wall"
+                 else [(f"layer_{name}" if name in WALL_PICTURES else name, "front")])
+        _, _, hole = hole_columns(view.labels, view.centre, view.width, view.intact)
+        frame = region_frame(view.centre[hole], view.width[hole]) if hole.any() else None
+        for file, side in shots:
+            state = column_states(view.labels, view.intact, view.depth, side=side)
+            plate_map(out / file, title=f"{scene}: {plate.name}, {side}, t = {time_us:.3g} us",
+                      centre=view.centre, extent=view.extent, state=state, hole=hole,
+                      hole_frame=frame, mirror=side == "back")

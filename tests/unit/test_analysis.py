@@ -380,8 +380,12 @@ def test_cli_analyze_exits_2_on_a_bad_folder(tmp_path, capsys):
 def test_cli_analyze_writes_json_and_pictures_and_nothing_else(tmp_path, capsys):
     from PIL import Image
 
+    from hybrid_fx.plate_pictures import COLOURS
+
     run = Run(tmp_path)
     perforate(run, a=0.45, b=0.25)
+    u, v, w = wall_columns(run)
+    run.wall_keep[-1] &= ~((u > 0.6) & (np.abs(v) < 0.3) & (w < 0))  # rear face, +x side
     folder = run.write()
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
     assert main(["analyze", str(folder)]) == 0
@@ -393,11 +397,19 @@ def test_cli_analyze_writes_json_and_pictures_and_nothing_else(tmp_path, capsys)
     assert all((folder / name).read_bytes() == data for name, data in before.items())
     front, back = (np.asarray(Image.open(folder / name).convert("RGB")).astype(int)
                    for name in ("wall_damage.png", "wall_damage_back.png"))
-    h, w, _ = front.shape
-    left, right = (h // 2, w // 2 - w // 8), (h // 2, w // 2 + w // 8)
+    h, w_px, _ = front.shape
+    left = (h // 2, w_px // 2 - w_px // 8)
     for image in (front, back):
-        assert np.all(image[h // 2, w // 2] == image[5, 5])  # the hole, seen along the normal
+        assert np.all(image[h // 2, w_px // 2] == image[5, 5])  # the hole, seen through
         assert np.any(image[left] != image[5, 5])  # intact wall beside it
-    # d grows along in_plane_x: to the right seen from the front, to the left from behind
-    assert np.abs(front[left] - front[right]).max() > 100
-    assert np.abs(front[left] - back[right]).max() < 30
+
+    def damaged(image, half):  # damaged-colour pixels in the middle band, one half
+        band = image[h // 2 - h // 10:h // 2 + h // 10]
+        band = band[:, w_px // 2:] if half == "right" else band[:, :w_px // 2]
+        colour = np.array([int(COLOURS["damaged"][k:k + 2], 16) for k in (1, 3, 5)])
+        return int(np.count_nonzero(np.all(np.abs(band - colour) < 8, axis=2)))
+
+    # The failed rear elements on the +x side: damaged to the right seen from the front (any
+    # element of a column), to the left seen from behind (the picture is mirrored).
+    assert damaged(front, "right") > 100 and damaged(front, "left") == 0
+    assert damaged(back, "left") > 100 and damaged(back, "right") == 0
