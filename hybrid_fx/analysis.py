@@ -43,6 +43,9 @@ Array = npt.NDArray[np.float64]
 
 #: Centroids closer than this fraction of the local cell width are in one column.
 COLUMN_TOLERANCE = 0.25
+#: A wall column counts as threatening the rear face when this fraction of its elements
+#: through the thickness has failed (``analyze_folder``'s ``threat_fraction``).
+THREAT_FRACTION = 0.5
 #: Pictures of the wall (file names relative to the output folder).
 WALL_PICTURES = ("wall_damage.png", "wall_damage_back.png")
 
@@ -239,6 +242,44 @@ def plate_damage(labels: npt.NDArray[np.int64], centre: Array, width: Array,
             "failed_elements": int(np.count_nonzero(~intact))}
 
 
+def threatened_columns(labels: npt.NDArray[np.int64], intact: npt.NDArray[np.bool_],
+                       fraction: float) -> int:
+    """Columns with at least ``fraction`` of their elements failed (perforated ones too)."""
+    m = int(labels.max(initial=-1)) + 1
+    failed = np.bincount(labels, ~intact, m)
+    return int(np.count_nonzero(failed >= fraction * np.bincount(labels, minlength=m)
+                                * (1.0 - 1e-12)))
+
+
+#: A particle farther than this times its own size (m / rho)^(1/3) from every corner of
+#: an intact element is detached: a BCC cell's centre particle sits 1.09 of its size from
+#: the nearest corner.
+ATTACHED_REACH = 1.5
+
+
+def rear_spall(position: Array, velocity: Array, mass: Array, size: Array, plate: PlateInfo,
+               corners: Array) -> dict[str, Any]:
+    """Wall material detached behind the rear face: mass [g] and particle count.
+
+    A particle of the plate (``position``, ``velocity`` (n, 3), ``mass`` (n,), its size
+    (m / rho)^(1/3) (n,); cm, cm/us, g) is detached spall when it is farther than
+    ATTACHED_REACH sizes from every corner of the plate's intact elements (``corners``
+    (m, 8, 3) [cm], current positions: their particles are corners and centres), lies
+    behind the reference rear face and moves away from it. Bulging intact material stays
+    attached; front-face ejecta lie in front.
+    """
+    from scipy.spatial import cKDTree
+
+    behind = (position - plate.face(-1.0)) @ plate.normal < 0.0
+    leaving = velocity @ plate.normal < 0.0
+    loose = behind & leaving
+    if loose.any() and len(corners):
+        distance, _ = cKDTree(corners.reshape(-1, 3)).query(position[loose])
+        loose[np.flatnonzero(loose)[distance <= ATTACHED_REACH * size[loose]]] = False
+    return {"spall_detached": bool(loose.any()), "spall_mass_g": float(mass[loose].sum()),
+            "spall_particles": int(np.count_nonzero(loose))}
+
+
 def bulge_height(labels: npt.NDArray[np.int64], displacement: Array,
                  intact: npt.NDArray[np.bool_], normal: Array) -> float:
     """Largest column displacement [cm] along -normal over the fully intact columns (>= 0).
@@ -340,13 +381,16 @@ def _read_summary(path: Path) -> dict[str, Any]:
     return summary
 
 
-def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True) -> dict[str, Any]:
+def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True,
+                   threat_fraction: float = THREAT_FRACTION) -> dict[str, Any]:
     """Measure a finished run's output folder; write ``analysis.json`` (and pictures) there.
 
     Args:
         out_dir: Output folder of ``hybrid-fx run``.
         frame: Step of the HDF5 series to measure (negative counts from the last).
         pictures: Also render the damage pictures (PNG).
+        threat_fraction: Fraction of a wall column's elements (through the thickness) whose
+            failure threatens the rear face [-], in (0, 1].
 
     Returns:
         The content of ``analysis.json`` (see the module docstring for the definitions).
@@ -355,6 +399,9 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True) -> 
         AnalysisError: If a file is missing or malformed (nothing is written then).
     """
     out = Path(out_dir)
+    if not 0.0 < threat_fraction <= 1.0:
+        raise AnalysisError(f"threat fraction: expected a number in (0, 1], given "
+                            f"{threat_fraction!r}")
     summary = _read_summary(out / "summary.json")
     plates = read_plates(out / "summary.json", summary)
     ppath, epath = out / "particles.h5", out / "elements.h5"
@@ -384,6 +431,8 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True) -> 
             disp = np.zeros((len(key0), 3))
             disp[row] = corners.mean(axis=1) - corners0[row].mean(axis=1)
             results[-1]["bulge_mm"] = 10.0 * bulge_height(labels, disp, intact, plate.normal)
+            results[-1].update(_wall_failure(ppath, psteps[k], plate, corners, labels, intact,
+                                             threat_fraction, results[-1]["perforated"]))
         views.append(PlateView(plate, labels, centre, width, intact, corners0))
     result = {"frame": k, "time_us": time_us, "wall": results[-1], "layers": results[:-1],
               "debris": _debris(ppath, psteps[:k + 1], plates)}
@@ -394,6 +443,21 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True) -> 
     except OSError as err:
         raise AnalysisError(f"{out}: expected a writable folder, found {err}") from None
     return result
+
+
+def _wall_failure(ppath: Path, step: str, plate: PlateInfo, corners: Array,
+                  labels: npt.NDArray[np.int64], intact: npt.NDArray[np.bool_],
+                  fraction: float, perforated: bool) -> dict[str, Any]:
+    """The wall's failure as impact ranges call it: perforated or detached rear spall."""
+    _, p = _read(ppath, step, ("position", "velocity", "mass", "body", "density"))
+    mine = p["body"] == plate.index
+    size = (p["mass"][mine] / p["density"][mine]) ** (1.0 / 3.0)
+    spall = rear_spall(p["position"][mine], p["velocity"][mine], p["mass"][mine], size, plate,
+                       corners)
+    threatened = threatened_columns(labels, intact, fraction)
+    return {**spall, "failed": bool(perforated or spall["spall_detached"]),
+            "threatened_columns": threatened, "rear_face_threatened": threatened > 0,
+            "threat_fraction": fraction}
 
 
 def _debris(ppath: Path, steps: list[str], plates: list[PlateInfo]) -> dict[str, float]:

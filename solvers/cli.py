@@ -50,6 +50,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="PETSc options for the TS, e.g. '-ts_rk_type 4' (prefix hfx_ is added)")
     a = sub.add_parser("analyze", help="measure a run's output: holes, bulge, debris")
     a.add_argument("out_dir", type=Path, help="output folder of 'hybrid-fx run'")
+    a.add_argument("--threat-fraction", type=float, default=None, metavar="F",
+                   help="fraction of a wall column's elements whose failure threatens the rear "
+                        "face (default 0.5)")
     s = sub.add_parser("study", help="run a parametric study or a ballistic-limit search")
     s.add_argument("study", type=Path, help="study file (TOML)")
     s.add_argument("--out", type=Path, default=None,
@@ -231,7 +234,8 @@ def _analyze(args: argparse.Namespace) -> int:
     from hybrid_fx.analysis import AnalysisError, analyze_folder
 
     try:
-        result = analyze_folder(args.out_dir)
+        result = analyze_folder(args.out_dir, **(
+            {} if args.threat_fraction is None else {"threat_fraction": args.threat_fraction}))
     except AnalysisError as err:
         print(f"hybrid-fx: error: {err}", file=sys.stderr)
         return EXIT_USER_ERROR

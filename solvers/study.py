@@ -40,6 +40,8 @@ log = logging.getLogger("hybrid_fx")
 _MODES = ("grid", "cases", "ballistic_limit", "convergence")
 _STUDY_KEYS = ("scene", "out", "jobs", "ranks", "resolution", "end_time")
 _LIMIT_KEYS = ("velocity", "velocities", "size", "lo", "hi", "iterations")
+#: What a ballistic-limit search can call the wall's failure, and the analysis.json key.
+_CRITERIA = {"perforation": "perforated", "failure": "failed"}
 #: hybrid_fx.checkpoint.FILE, not imported: that module would start MPI in the study process.
 CHECKPOINT = "checkpoint.h5"
 _SUMMARY_KEYS = ("status", "particles", "steps", "wall_s", "energy_rel_error")
@@ -94,6 +96,9 @@ class Limit:
     lo: float
     hi: float
     iterations: int
+    #: What counts as the wall failing: "perforation", or "failure" (perforated or detached
+    #: rear spall, as impact ranges count it: ``analysis.json``'s ``wall.failed``).
+    criterion: str = "perforation"
 
 
 @dataclass(frozen=True)
@@ -277,7 +282,10 @@ def _grid(file: Path, grid: Any, data: dict[str, Any]) -> list[Variant]:
 
 def _limit(file: Path, spec: Any, data: dict[str, Any]) -> Limit:
     where = "ballistic_limit"
-    spec = _table(file, where, spec, _LIMIT_KEYS, _LIMIT_KEYS)
+    spec = _table(file, where, spec, (*_LIMIT_KEYS, "criterion"), _LIMIT_KEYS)
+    criterion = spec.get("criterion", "perforation")
+    if criterion not in _CRITERIA:
+        raise _fail(file, f"{where}.criterion", f"one of {sorted(_CRITERIA)}", criterion)
     speeds = spec["velocities"]
     if not isinstance(speeds, list) or not speeds:
         raise _fail(file, f"{where}.velocities", "a non-empty list of speeds", speeds)
@@ -289,7 +297,7 @@ def _limit(file: Path, spec: Any, data: dict[str, Any]) -> Limit:
         raise _fail(file, f"{where}.hi", f"a size above lo ({lo:.6g} cm)", spec["hi"])
     return Limit(_path(file, f"{where}.velocity", spec["velocity"], data), speeds,
                  _path(file, f"{where}.size", spec["size"], data), lo, hi,
-                 _count(file, f"{where}.iterations", spec["iterations"], 0))
+                 _count(file, f"{where}.iterations", spec["iterations"], 0), criterion)
 
 
 def _resolution_variant(data: dict[str, Any], key: str, value: Any) -> Variant:
@@ -495,7 +503,7 @@ def _search(study: Study, limit: Limit, speed: Any, runner: Runner,
         outcome = _run_one(study, variant, runner)
         records.append((variant, outcome))
         wall = (outcome.analysis or {}).get("wall")
-        hole = wall.get("perforated") if isinstance(wall, dict) else None
+        hole = wall.get(_CRITERIA[limit.criterion]) if isinstance(wall, dict) else None
         return hole if outcome.returncode == 0 and isinstance(hole, bool) else None
 
     row: dict[str, Any] = {"velocity": speed, "velocity_km_s": _round(to_unit(

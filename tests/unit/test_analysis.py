@@ -413,3 +413,68 @@ def test_cli_analyze_writes_json_and_pictures_and_nothing_else(tmp_path, capsys)
     # element of a column), to the left seen from behind (the picture is mirrored).
     assert damaged(front, "right") > 100 and damaged(front, "left") == 0
     assert damaged(back, "left") > 100 and damaged(back, "right") == 0
+
+
+def wall_particles(run):
+    """Indices of the wall's particles (one per wall element, in element order)."""
+    return np.flatnonzero(run.body == WALL)
+
+
+def test_rear_spall_is_a_failure_without_perforation(tmp_path):
+    # Given a 4 x 4 patch of rear elements failed and their particles flying off backwards,
+    # 0.3 cm behind the rear face, Then the wall has failed as test ranges call it (detached
+    # spall) without being perforated, and the spall's mass is those particles'.
+    run = Run(tmp_path)
+    u, v, w = wall_columns(run)
+    patch = (np.abs(u) < 0.2) & (np.abs(v) < 0.2) & (w < 0)
+    run.wall_keep[-1] &= ~patch
+    idx = wall_particles(run)[patch]
+    run.position[-1][idx] -= 0.3 * N
+    run.velocity[-1][idx] = -0.1 * N
+    wall = analyze_folder(run.write(), pictures=False)["wall"]
+    assert wall["perforated"] is False and wall["spall_detached"] is True and wall["failed"]
+    assert wall["spall_particles"] == np.count_nonzero(patch)
+    assert wall["spall_mass_g"] == pytest.approx(run.mass[idx].sum())
+    # Half of each of those columns has failed: they threaten the rear face at 0.5, not 0.6.
+    assert wall["threatened_columns"] == np.count_nonzero(patch) and wall["rear_face_threatened"]
+    again = analyze_folder(run.folder, pictures=False, threat_fraction=0.6)["wall"]
+    assert again["threatened_columns"] == 0 and not again["rear_face_threatened"]
+
+
+def test_a_bulging_intact_wall_and_slow_or_front_ejecta_are_not_spall(tmp_path):
+    # Given the whole wall bulged 0.3 cm back with its particles (attached to intact
+    # elements), failed rear elements whose particles stay in place, and failed front
+    # elements whose particles fly forwards, Then nothing is detached spall.
+    run = Run(tmp_path, ring=False)
+    u, v, w = wall_columns(run)
+    run.wall[-1] = run.wall0 - 0.3 * N
+    idx = wall_particles(run)
+    run.position[-1][idx] -= 0.3 * N
+    run.velocity[-1][idx] = -0.05 * N
+    rear = (np.abs(u) < 0.2) & (np.abs(v) < 0.2) & (w < 0)
+    front = (np.abs(u - 0.5) < 0.2) & (np.abs(v) < 0.2) & (w > 0)
+    run.wall_keep[-1] &= ~(rear | front)
+    run.position[-1][idx[rear]] = run.wall0[rear].mean(axis=1) - 0.3 * N  # not moved off
+    run.velocity[-1][idx[rear]] = 0.0
+    run.position[-1][idx[front]] += 0.5 * N
+    run.velocity[-1][idx[front]] = 0.1 * N
+    wall = analyze_folder(run.write(), pictures=False)["wall"]
+    assert wall["spall_detached"] is False and wall["spall_mass_g"] == 0.0
+    assert wall["failed"] is False and wall["perforated"] is False
+
+
+def test_a_bad_threat_fraction_is_refused(tmp_path):
+    with pytest.raises(AnalysisError, match="threat fraction"):
+        analyze_folder(Run(tmp_path).write(), threat_fraction=0.0)
+
+
+def test_cli_analyze_takes_a_threat_fraction_and_refuses_a_bad_one(tmp_path, capsys):
+    run = Run(tmp_path, ring=False)
+    u, v, w = wall_columns(run)
+    run.wall_keep[-1] &= ~((np.abs(u) < 0.2) & (np.abs(v) < 0.2) & (w < 0))
+    folder = run.write()
+    assert main(["analyze", str(folder), "--threat-fraction", "0.5"]) == 0
+    assert json.loads(capsys.readouterr().out)["wall"]["threatened_columns"] == 16
+    assert main(["analyze", str(folder), "--threat-fraction", "1.5"]) == 2
+    err = capsys.readouterr().err
+    assert "threat fraction" in err and len(err.strip().splitlines()) == 1

@@ -302,3 +302,30 @@ def test_default_out_is_named_after_the_study(tmp_path, monkeypatch):
     (tmp_path / "s.toml").write_text('[study]\nscene = "base.toml"\n[grid]\n"scene.name" = ["x"]')
     assert load_study(Path("s.toml")).out == Path("out") / "s"
     assert load_study(Path("s.toml"), out="elsewhere").out == Path("elsewhere")
+
+
+class SpallRunner(FakeRunner):
+    """As FakeRunner, and the wall also fails by detached rear spall above 0.15 cm."""
+
+    def __call__(self, folder, settings, overwrite):
+        out = super().__call__(folder, settings, overwrite)
+        ball = tomllib.loads((folder / "scene.toml").read_text())["bodies"][1]
+        d = float(ball["diameter"].split()[0])
+        wall = out.analysis["wall"]
+        wall["failed"] = wall["perforated"] or d > 0.15
+        return out
+
+
+@pytest.mark.parametrize("criterion, limit", [("", LIMIT), ('criterion = "perforation"\n', LIMIT),
+                                              ('criterion = "failure"\n', 0.15)])
+def test_ballistic_limit_searches_on_perforation_or_on_failure(tmp_path, criterion, limit):
+    out = run_study(write(tmp_path, BALLISTIC.format(hi="0.5 cm") + criterion),
+                    runner=SpallRunner())
+    found = rows(out / "ballistic_limit.csv")
+    for r in found:
+        assert abs(float(r["d_limit_cm"]) - limit) <= float(r["error_cm"])
+
+
+def test_an_unknown_criterion_is_refused(tmp_path):
+    with pytest.raises(StudyError, match="ballistic_limit.criterion"):
+        load_study(write(tmp_path, BALLISTIC.format(hi="0.5 cm") + 'criterion = "spall"\n'))
