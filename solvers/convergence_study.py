@@ -33,7 +33,7 @@ MIN_RESOLUTIONS = 3
 
 def resolutions(file: Path, spec: Any) -> tuple[str, list[Any]]:
     """The varied [resolution] key and its values, validated; raises StudyError."""
-    from hybrid_fx.solvers.study import _fail
+    from hybrid_fx.solvers.study import _fail  # (study imports this module: import late)
 
     if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in KEYS:
         raise _fail(file, "convergence", f"a table with exactly one of the keys {list(KEYS)}",
@@ -130,7 +130,7 @@ def _file_name(name: str) -> str:
 
 def write(out: Path, key: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Write convergence.json, convergence.csv and convergence/*.png; returns the JSON."""
-    from hybrid_fx.solvers.study import _write_csv
+    from hybrid_fx.solvers.study import _write_csv  # (study imports this module: import late)
 
     found = quantities(runs)
     result = {"varied": f"resolution.{key}",

@@ -88,3 +88,29 @@ iterations = 2
     assert runs[f"{hi:.6g} cm"]["wall.perforated"] == "true"
     assert runs[f"{lo:.6g} cm"]["wall.perforated"] == "false"
     assert (out / "ballistic_limit.png").stat().st_size > 1000
+
+
+def test_convergence_study_with_real_runs(tmp_path):
+    # Three resolutions of the tiny scene. Known behaviours: the frame's time is the same at
+    # every resolution ("exact"), the wall's element count grows as the cells shrink (about
+    # h^-3: "diverging", no extrapolation); every quantity gets one of the statuses.
+    import json
+
+    out = study(tmp_path, "convergence",
+                '[convergence]\ncell_size = ["0.5 mm", "0.35 mm", "0.25 mm"]\n')
+    result = json.loads((out / "convergence.json").read_text())
+    assert [r["status"] for r in result["resolutions"]] == ["completed"] * 3
+    assert [r["cell_size_cm"] for r in result["resolutions"]] == pytest.approx(
+        [0.05, 0.035, 0.025])
+    q = result["quantities"]
+    assert q["time_us"]["status"] == "exact" and q["time_us"]["extrapolated"] == 0.5
+    elements = q["wall.elements"]
+    assert elements["status"] == "diverging" and elements["extrapolated"] is None
+    assert elements["values"][0] < elements["values"][1] < elements["values"][2]
+    statuses = {"converged", "exact", "oscillating", "stalled", "diverging",
+                "order out of range", "too few values", "same at every resolution",
+                "same at the finest two", "changes at the finest"}
+    assert {v["status"] for v in q.values()} <= statuses
+    assert "wall.hole_major_mm" in q and "wall.perforated" in q
+    assert (out / "convergence" / "wall.hole_major_mm.png").stat().st_size > 1000
+    assert len(rows(out / "convergence.csv")) == len(q)
