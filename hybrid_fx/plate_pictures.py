@@ -70,7 +70,10 @@ def plate_map(path: Path, *, title: str, centre: npt.NDArray[np.float64],
 
     uv, w = 10.0 * centre, 10.0 * extent  # mm
     names = list(COLOURS)
-    fig = Figure(figsize=(6.4, 6.0), layout="constrained")
+    lo, hi = (uv - w / 2).min(axis=0), (uv + w / 2).max(axis=0)
+    aspect = (hi[1] - lo[1]) / max(hi[0] - lo[0], 1e-30)
+    fig = Figure(figsize=(7.0, float(np.clip(6.0 * aspect + 1.4, 3.0, 9.0))),
+                 layout="constrained")
     ax = fig.add_subplot()
     ax.set_facecolor(COLOURS["perforated"])
     boxes = [Rectangle((u - a / 2, v - b / 2), a, b) for (u, v), (a, b) in zip(uv, w, strict=True)]
@@ -90,7 +93,6 @@ def plate_map(path: Path, *, title: str, centre: npt.NDArray[np.float64],
             d = 5.0 * sizes[k] * np.asarray(axes)[:, k]
             ax.plot(*np.stack([mid - d, mid + d]).T, style, color="#1f3a93", lw=1.2,
                     label=f"{'major' if k == 0 else 'minor'} axis {10.0 * sizes[k]:.1f} mm")
-    lo, hi = (uv - w / 2).min(axis=0), (uv + w / 2).max(axis=0)
     # Seen from behind, the first in-plane axis runs right to left (its values stay true).
     ax.set(xlim=(hi[0], lo[0]) if mirror else (lo[0], hi[0]), ylim=(lo[1], hi[1]),
            aspect="equal", title=title,
