@@ -236,6 +236,9 @@ def plate_damage(labels: npt.NDArray[np.int64], centre: Array, width: Array,
             "hole_at_edge": bool(np.any(hole & edge)),
             "damage_at_edge": bool(np.any(damaged & edge)),
             "perforated_columns": int(np.count_nonzero(perforated)),
+            # Areas, unlike column counts, have a limit as the cells shrink.
+            "perforated_area_mm2": 100.0 * float(np.sum(width[perforated] ** 2)),
+            "damaged_area_mm2": 100.0 * float(np.sum(width[damaged] ** 2)),
             "hole_major_mm": hole_mm[0],
             "hole_minor_mm": hole_mm[1], "damaged_major_mm": damaged_mm[0],
             "damaged_minor_mm": damaged_mm[1], "elements": int(labels.size),
@@ -243,12 +246,11 @@ def plate_damage(labels: npt.NDArray[np.int64], centre: Array, width: Array,
 
 
 def threatened_columns(labels: npt.NDArray[np.int64], intact: npt.NDArray[np.bool_],
-                       fraction: float) -> int:
+                       fraction: float) -> npt.NDArray[np.bool_]:
     """Columns with at least ``fraction`` of their elements failed (perforated ones too)."""
     m = int(labels.max(initial=-1)) + 1
     failed = np.bincount(labels, ~intact, m)
-    return int(np.count_nonzero(failed >= fraction * np.bincount(labels, minlength=m)
-                                * (1.0 - 1e-12)))
+    return failed >= fraction * np.bincount(labels, minlength=m) * (1.0 - 1e-12)
 
 
 #: A particle farther than this times its own size (m / rho)^(1/3) from every corner of
@@ -432,7 +434,8 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True,
             disp[row] = corners.mean(axis=1) - corners0[row].mean(axis=1)
             results[-1]["bulge_mm"] = 10.0 * bulge_height(labels, disp, intact, plate.normal)
             results[-1].update(_wall_failure(ppath, psteps[k], plate, corners, labels, intact,
-                                             threat_fraction, results[-1]["perforated"]))
+                                             width, threat_fraction,
+                                             results[-1]["perforated"]))
         views.append(PlateView(plate, labels, centre, width, intact, corners0))
     result = {"frame": k, "time_us": time_us, "wall": results[-1], "layers": results[:-1],
               "debris": _debris(ppath, psteps[:k + 1], plates)}
@@ -447,7 +450,7 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True,
 
 def _wall_failure(ppath: Path, step: str, plate: PlateInfo, corners: Array,
                   labels: npt.NDArray[np.int64], intact: npt.NDArray[np.bool_],
-                  fraction: float, perforated: bool) -> dict[str, Any]:
+                  width: Array, fraction: float, perforated: bool) -> dict[str, Any]:
     """The wall's failure as impact ranges call it: perforated or detached rear spall."""
     _, p = _read(ppath, step, ("position", "velocity", "mass", "body", "density"))
     mine = p["body"] == plate.index
@@ -456,8 +459,9 @@ def _wall_failure(ppath: Path, step: str, plate: PlateInfo, corners: Array,
                        corners)
     threatened = threatened_columns(labels, intact, fraction)
     return {**spall, "failed": bool(perforated or spall["spall_detached"]),
-            "threatened_columns": threatened, "rear_face_threatened": threatened > 0,
-            "threat_fraction": fraction}
+            "threatened_columns": int(np.count_nonzero(threatened)),
+            "threatened_area_mm2": 100.0 * float(np.sum(width[threatened] ** 2)),
+            "rear_face_threatened": bool(threatened.any()), "threat_fraction": fraction}
 
 
 def _debris(ppath: Path, steps: list[str], plates: list[PlateInfo]) -> dict[str, float]:

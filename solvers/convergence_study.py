@@ -78,6 +78,13 @@ def _leaves(value: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix: value}
 
 
+#: Analysis entries that count cells, columns or particles (their names' last part): they
+#: grow with the resolution and have no limit to extrapolate to; the areas and masses next to
+#: them are the measures that converge.
+MESH_COUNTS = ("elements", "failed_elements", "perforated_columns", "threatened_columns",
+               "spall_particles", "frame")
+
+
 def _is_number(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
@@ -96,7 +103,10 @@ def quantities(runs: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     for name in names:
         values = [leaf.get(name) for leaf in leaves]
         given = [v for v in values if v is not None]
-        if given and all(_is_number(v) for v in given):
+        if name.rsplit(".", 1)[-1] in MESH_COUNTS:
+            out[name] = {"values": values, "status": "mesh count", "note": "a count of cells "
+                         "or particles: it grows with the resolution (not fitted)"}
+        elif given and all(_is_number(v) for v in given):
             fit = richardson(h, [math.nan if v is None else float(v) for v in values])
             out[name] = {"values": values, "status": fit.status, "order": _num(fit.order),
                          "extrapolated": _num(fit.extrapolated),

@@ -92,8 +92,8 @@ iterations = 2
 
 def test_convergence_study_with_real_runs(tmp_path):
     # Three resolutions of the tiny scene. Known behaviours: the frame's time is the same at
-    # every resolution ("exact"), the wall's element count grows as the cells shrink (about
-    # h^-3: "diverging", no extrapolation); every quantity gets one of the statuses.
+    # every resolution ("exact"); the wall's element count grows as the cells shrink and is
+    # not fitted ("mesh count"); every quantity gets one of the statuses.
     import json
 
     out = study(tmp_path, "convergence",
@@ -105,12 +105,12 @@ def test_convergence_study_with_real_runs(tmp_path):
     q = result["quantities"]
     assert q["time_us"]["status"] == "exact" and q["time_us"]["extrapolated"] == 0.5
     elements = q["wall.elements"]
-    assert elements["status"] == "diverging" and elements["extrapolated"] is None
+    assert elements["status"] == "mesh count" and "extrapolated" not in elements
     assert elements["values"][0] < elements["values"][1] < elements["values"][2]
-    statuses = {"converged", "exact", "oscillating", "stalled", "diverging",
+    statuses = {"converged", "exact", "oscillating", "stalled", "diverging", "mesh count",
                 "order out of range", "too few values", "same at every resolution",
                 "same at the finest two", "changes at the finest"}
     assert {v["status"] for v in q.values()} <= statuses
-    assert "wall.hole_major_mm" in q and "wall.perforated" in q
+    assert {"wall.hole_major_mm", "wall.perforated", "wall.perforated_area_mm2"} <= set(q)
     assert (out / "convergence" / "wall.hole_major_mm.png").stat().st_size > 1000
     assert len(rows(out / "convergence.csv")) == len(q)
