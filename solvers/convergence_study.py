@@ -69,12 +69,12 @@ def run_cell_size(key: str, value: Any, summary: dict[str, Any]) -> float:
     return float(medians[len(medians) // 2]) if medians else math.nan
 
 
-def _leaves(value: Any, prefix: str = "") -> dict[str, Any]:
+def leaves(value: Any, prefix: str = "") -> dict[str, Any]:
     """The leaves of a JSON tree by dotted path (``wall.hole_major_mm``, ``layers.0.name``)."""
     if isinstance(value, dict | list):
         items = value.items() if isinstance(value, dict) else enumerate(value)
         return {k: x for key, v in items
-                for k, x in _leaves(v, f"{prefix}.{key}" if prefix else str(key)).items()}
+                for k, x in leaves(v, f"{prefix}.{key}" if prefix else str(key)).items()}
     return {prefix: value}
 
 
@@ -96,12 +96,12 @@ def quantities(runs: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         runs: One dict per resolution: ``cell_size_cm`` and ``analysis`` (None if the run
             failed).
     """
-    leaves = [_leaves(r["analysis"]) if r["analysis"] is not None else {} for r in runs]
-    names = list(dict.fromkeys(k for leaf in leaves for k in leaf))
+    flat = [leaves(r["analysis"]) if r["analysis"] is not None else {} for r in runs]
+    names = list(dict.fromkeys(k for leaf in flat for k in leaf))
     h = [r["cell_size_cm"] for r in runs]
     out: dict[str, dict[str, Any]] = {}
     for name in names:
-        values = [leaf.get(name) for leaf in leaves]
+        values = [leaf.get(name) for leaf in flat]
         given = [v for v in values if v is not None]
         if name.rsplit(".", 1)[-1] in MESH_COUNTS:
             out[name] = {"values": values, "status": "mesh count", "note": "a count of cells "

@@ -535,14 +535,6 @@ def _round(x: float) -> float:
     return float(f"{x:.12g}")
 
 
-def _flatten(value: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(value, dict | list):
-        items = value.items() if isinstance(value, dict) else enumerate(value)
-        return {k: x for key, v in items
-                for k, x in _flatten(v, f"{prefix}.{key}" if prefix else str(key)).items()}
-    return {prefix: value}
-
-
 def _dimension(values: list[Any]) -> Dimension | None:
     """The dimension of the first value written with a unit (``"7 km/s"``), else None."""
     for value in values:
@@ -577,7 +569,8 @@ def write_results(path: Path, records: list[tuple[Variant, Outcome]]) -> None:
     """Write results.csv: varied values (as given, then in base units), analysis, summary."""
     paths = list(dict.fromkeys(p for v, _ in records for p in v.values))
     dims = {p: _dimension([v.values[p] for v, _ in records if p in v.values]) for p in paths}
-    analysis_keys = list(dict.fromkeys(k for _, o in records for k in _flatten(o.analysis or {})))
+    analysis_keys = list(dict.fromkeys(k for _, o in records
+                                       for k in convergence_study.leaves(o.analysis or {})))
     rows = []
     for v, o in records:
         row: dict[str, Any] = {"variant": v.name}
@@ -586,7 +579,7 @@ def write_results(path: Path, records: list[tuple[Variant, Outcome]]) -> None:
             number = _quantity_or_none(row[p], dim or Dimension.DIMENSIONLESS)
             row[f"{p} [{dim.value if dim else 'base units'}]"] = "" if number is None else _round(
                 number)
-        flat = _flatten(o.analysis or {})
+        flat = convergence_study.leaves(o.analysis or {})
         row.update({k: flat.get(k, "") for k in analysis_keys})
         row.update({k: o.summary.get(k, "") for k in _SUMMARY_KEYS})
         rows.append({**row, "status": _status(o), "exit_code": o.returncode})
