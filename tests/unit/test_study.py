@@ -329,3 +329,14 @@ def test_ballistic_limit_searches_on_perforation_or_on_failure(tmp_path, criteri
 def test_an_unknown_criterion_is_refused(tmp_path):
     with pytest.raises(StudyError, match="ballistic_limit.criterion"):
         load_study(write(tmp_path, BALLISTIC.format(hi="0.5 cm") + 'criterion = "spall"\n'))
+
+
+STUDIES = Path(__file__).resolve().parents[2] / "demos" / "studies"
+
+
+@pytest.mark.parametrize("path", sorted(p for p in STUDIES.glob("*.toml")
+                                        if "[study]" in p.read_text()), ids=lambda p: p.name)
+def test_every_demo_study_file_is_valid(path, tmp_path):
+    # Built and checked as `hybrid-fx study` would before running anything (nothing runs).
+    study = load_study(path, out=tmp_path / "out")
+    assert study.variants or study.limit is not None
