@@ -10,7 +10,7 @@ study variant does (its own folder, resumed where it stopped). Then every quanti
 runs' ``analysis.json`` gets its observed order, Richardson's extrapolated value and an error
 bar (:func:`hybrid_fx.verification.convergence.richardson`), or the reason it has none
 (oscillating, diverging): ``convergence.json``, ``convergence.csv`` and one plot per
-quantity in ``convergence/``. Yes/no answers (is the wall perforated?) are reported per
+quantity in ``convergence/`` (none for counts of cells or particles, which are not fitted). Yes/no answers (is the wall perforated?) are reported per
 resolution with whether the finest two agree. Cell sizes in cm.
 """
 
@@ -160,7 +160,7 @@ def write(out: Path, key: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
     folder = out / "convergence"
     folder.mkdir(exist_ok=True)
     for name, q in found.items():
-        if any(_is_number(v) for v in q["values"]):
+        if q["status"] != "mesh count" and any(_is_number(v) for v in q["values"]):
             plot(folder / _file_name(name), name, [r["cell_size_cm"] for r in runs], q)
     return result
 
