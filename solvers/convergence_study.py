@@ -10,8 +10,9 @@ study variant does (its own folder, resumed where it stopped). Then every quanti
 runs' ``analysis.json`` gets its observed order, Richardson's extrapolated value and an error
 bar (:func:`hybrid_fx.verification.convergence.richardson`), or the reason it has none
 (oscillating, diverging): ``convergence.json``, ``convergence.csv`` and one plot per
-quantity in ``convergence/`` (none for counts of cells or particles, which are not fitted). Yes/no answers (is the wall perforated?) are reported per
-resolution with whether the finest two agree. Cell sizes in cm.
+quantity in ``convergence/`` (none for counts of cells or particles, which are not
+fitted). Yes/no answers (is the wall perforated?) are reported per resolution with whether
+the finest two agree. Cell sizes in cm.
 """
 
 from __future__ import annotations
