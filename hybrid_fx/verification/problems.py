@@ -17,6 +17,9 @@ measurements in a central column before the lateral release reaches it (said per
   drift of total energy and momentum.
 - :func:`spall`: a symmetric impact inside one plate; the peak element tension at the spall
   plane against the impact pressure rho0 Us up, and whether elements failed.
+- :func:`shot_temperature`: Piekutowski's sphere-on-plate shot 1 us after contact; the
+  shocked particles' temperature percentiles against the Rankine-Hugoniot temperature of
+  the symmetric impact (issue 12's contact heating target: the 99th within 2x).
 """
 
 from __future__ import annotations
@@ -273,3 +276,52 @@ def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 
     return _result(cell_size, n, wall, {"tension": peak / analytic - 1.0},
                    tension=peak, analytic=analytic, steps=integ.steps,
                    failed_elements=terms.totals()["failed_elements"])
+
+
+#: A particle counts as shocked in :func:`shot_temperature` above this temperature [kK]
+#: (100 K over the 300 K it starts at; the elastic precursor heats by a few K).
+SHOCKED_TEMPERATURE = 0.4
+
+
+def shot_temperature(comm: MPI.Comm, cell_size: float, *, after_contact: float = 1.0,
+                     density: str | None = None) -> dict[str, Any]:
+    """Temperature percentiles of the shocked particles of the sphere-on-plate shot.
+
+    The bench's shot (:data:`hybrid_fx.solvers.bench.SHOT_PLATE`: a 9.53 mm aluminium sphere
+    at 6.7 km/s, normal, on a 2 mm plate 30 mm wide), default numerics, evaluated
+    ``after_contact`` [us] after the sphere's surface reaches the plate. Over the particles
+    above :data:`SHOCKED_TEMPERATURE`: the median, 90th, 99th percentile and maximum
+    temperature against the Rankine-Hugoniot temperature of the symmetric impact
+    (up = V/2) from the EOS's own Hugoniot; ``errors`` holds each ratio minus 1.
+    """
+    from hybrid_fx.eos import EquationOfState
+    from hybrid_fx.hugoniot import shock_state
+    from hybrid_fx.solvers.bench import SHOT_PLATE, SHOT_SPEED, SHOT_SPHERE_DIAMETER
+
+    wall0 = time.perf_counter()
+    thickness, side = SHOT_PLATE
+    gap = 2.0 * cell_size + 0.025  # as the bench's shot: beyond the contact kernel's reach
+    z = 0.5 * thickness + gap + 0.5 * SHOT_SPHERE_DIAMETER
+    end = gap / SHOT_SPEED + after_contact
+    doc = {"scene": {"end_time": end}, "resolution": {"cell_size": cell_size},
+           "bodies": [{"type": "plate", "name": "plate", "material": "aluminium",
+                       "thickness": thickness, "size": [side, side], "center": [0, 0, 0]},
+                      {"type": "sphere", "name": "projectile", "material": "aluminium",
+                       "diameter": SHOT_SPHERE_DIAMETER, "center": [0, 0, z],
+                       "velocity": {"speed": SHOT_SPEED, "direction": [0, 0, -1]}}]}
+    sim = _sim(comm, doc, density=density)
+    integ = sim.integrator
+    integ.run_until(end, on_step=_watch(sim))
+    integ.evaluate()
+    theta = np.concatenate(comm.allgather(sim.model.fields.temperature))
+    hot = theta[theta > SHOCKED_TEMPERATURE]
+    rh = shock_state(EquationOfState(ALUMINIUM.reference_table()), 0.5 * SHOT_SPEED)
+    stats = {"median": float(np.median(hot)), "p90": float(np.percentile(hot, 90)),
+             "p99": float(np.percentile(hot, 99)), "max": float(hot.max())} if hot.size \
+        else dict.fromkeys(("median", "p90", "p99", "max"), float("nan"))
+    n = comm.allreduce(sim.model.size_local)
+    wall = comm.allreduce(time.perf_counter() - wall0, op=MPI.MAX)
+    return _result(cell_size, n, wall, {f"{k}_temperature": v / rh.temperature - 1.0
+                                        for k, v in stats.items()},
+                   temperatures_kK=stats, rankine_hugoniot_kK=rh.temperature,
+                   shocked_particles=int(hot.size), steps=integ.steps)

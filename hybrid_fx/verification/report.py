@@ -76,6 +76,8 @@ def quick_set() -> list[Study]:
               (0.1, 0.07), variants=DENSITIES),
         Study("closed_system", "Closed system, 2 km/s collision, 1 us", problems.closed_system,
               (0.1, 0.07), variants=schemes("kdk", "2a", "4")),
+        Study("shot_temperature", "Sphere-on-plate shot, temperatures 1 us after contact",
+              problems.shot_temperature, (0.1,)),
     ]
 
 
@@ -98,6 +100,8 @@ def full_set() -> list[Study]:
               (0.1, 0.08, 0.07, 0.06),
               variants=(*schemes("kdk", "2a", "3bs", "4"),
                         ("kdk, kernel", {"scheme": "kdk", "density": "kernel"}))),
+        Study("shot_temperature", "Sphere-on-plate shot, temperatures 1 us after contact",
+              problems.shot_temperature, (0.1, 0.07, 0.05)),
     ]
 
 

@@ -94,3 +94,17 @@ def test_closed_system_keeps_momentum_and_kdk_beats_rk2_on_energy_and_cost(repor
         assert abs(k["errors"]["energy"]) < abs(r2["errors"]["energy"])
         assert k["steps"] < 1.2 * r2["steps"]  # so under 0.6 of its evaluations
         assert abs(r4["errors"]["energy"]) < abs(r2["errors"]["energy"]) / 3
+
+
+def test_the_shot_reports_its_temperatures_against_rankine_hugoniot(report):
+    # Issue 12's contact-heating target on the sphere-on-plate shot: the shocked particles'
+    # 99th percentile within 2x the Rankine-Hugoniot temperature. Measured (1 rank,
+    # 2026-12-19, 1 mm cells, 5,782 particles, 428 steps): median 2.51 kK, 90th 10.1 kK, 99th
+    # 34.2 kK, max 63.5 kK against 3.13 kK: the 99th is 10.9x, the target is not met.
+    _, results = report
+    (s,) = _samples(results, "shot_temperature")
+    t = s["temperatures_kK"]
+    assert 3.0 < s["rankine_hugoniot_kK"] < 3.3  # up = 3.35 km/s: "about 3.2 kK" (issue 12)
+    assert s["shocked_particles"] > 1000
+    assert t["median"] <= t["p90"] <= t["p99"] <= t["max"]
+    assert s["errors"]["p99_temperature"] == pytest.approx(t["p99"] / s["rankine_hugoniot_kK"] - 1)
