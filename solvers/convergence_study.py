@@ -70,6 +70,19 @@ def run_cell_size(key: str, value: Any, summary: dict[str, Any]) -> float:
     return float(medians[len(medians) // 2]) if medians else math.nan
 
 
+def fill_cell_sizes(key: str, values: list[Any], sizes: list[float]) -> list[float]:
+    """The runs' cell sizes [cm], a failed run's (no summary: nan) estimated from the others.
+
+    For ``cells_through_thinnest = N`` the missing size is c / N with c the median of h N
+    over the runs that report theirs (1 cm if none does), so the ratios stay right.
+    """
+    if key != "cells_through_thinnest":
+        return sizes
+    known = [h * n for h, n in zip(sizes, values, strict=True) if math.isfinite(h)]
+    c = sorted(known)[len(known) // 2] if known else 1.0
+    return [h if math.isfinite(h) else c / n for h, n in zip(sizes, values, strict=True)]
+
+
 def leaves(value: Any, prefix: str = "") -> dict[str, Any]:
     """The leaves of a JSON tree by dotted path (``wall.hole_major_mm``, ``layers.0.name``)."""
     if isinstance(value, dict | list):

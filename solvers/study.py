@@ -626,13 +626,14 @@ def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | No
             outcomes = list(pool.map(lambda v: _run_one(study, v, runner), study.variants))
             records = list(zip(study.variants, outcomes, strict=True))
             if study.convergence is not None:
-                key = study.convergence[0]
+                key, values = study.convergence
+                sizes = convergence_study.fill_cell_sizes(key, values, [
+                    convergence_study.run_cell_size(key, x, o.summary)
+                    for x, (_, o) in zip(values, records, strict=True)])
                 convergence_study.write(study.out, key, [
-                    {"variant": v.name, "value": v.values[f"resolution.{key}"],
-                     "cell_size_cm": convergence_study.run_cell_size(
-                         key, v.values[f"resolution.{key}"], o.summary),
-                     "status": _status(o), "analysis": o.analysis if o.returncode == 0
-                     else None} for v, o in records])
+                    {"variant": v.name, "value": x, "cell_size_cm": h, "status": _status(o),
+                     "analysis": o.analysis if o.returncode == 0 else None}
+                    for x, h, (v, o) in zip(values, sizes, records, strict=True)])
         else:
             limit = study.limit
             searches = [(scene, v) for scene in _limit_scenes(study) for v in limit.velocities]
@@ -652,7 +653,8 @@ def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | No
                         (o.summary for v, o in records if v.name.startswith(head)
                          and o.summary), {}))
 
-                cells = {str(x): cell(x) for x in values}
+                cells = dict(zip(map(str, values), convergence_study.fill_cell_sizes(
+                    key, values, [cell(x) for x in values]), strict=True))
                 convergence_study.write_limits(study.out, [
                     {"resolution": x, "cell_size_cm": cells[str(x)], **row}
                     for row, x in zip(rows, [x for x in values for _ in limit.velocities],

@@ -155,3 +155,23 @@ cell_size = ["2 mm", "1.4 mm", "1 mm"]
     calls = runner.calls
     run_study(study, runner=runner)  # resumed: every run of every search was done
     assert runner.calls == calls
+
+
+def test_a_failed_resolution_leaves_too_few_values_and_the_files_still_written(tmp_path):
+    # The finest run fails (no summary, no analysis): two values are left for each quantity,
+    # which is too few for an order; its cell size is estimated from the others' h N.
+    class FailFinest(PowerLawRunner):
+        def __call__(self, folder, settings, overwrite):
+            if folder.name.endswith("=6"):
+                return Outcome(3, {}, None, "run")
+            return super().__call__(folder, settings, overwrite)
+
+    out = run_study(write(tmp_path, "[convergence]\ncells_through_thinnest = [2, 3, 6]\n"),
+                    runner=FailFinest())
+    result = json.loads((out / "convergence.json").read_text())
+    assert result["resolutions"][2]["status"].startswith("diverged")
+    assert result["resolutions"][2]["cell_size_cm"] == pytest.approx(1.1 * 0.254 / 6)
+    hole = result["quantities"]["wall.hole_major_mm"]
+    assert hole["status"] == "too few values" and hole["values"][2] is None
+    assert (out / "convergence.csv").exists() and (out / "convergence" /
+                                                   "wall.hole_major_mm.png").exists()
