@@ -48,6 +48,8 @@ COLUMN_TOLERANCE = 0.25
 THREAT_FRACTION = 0.5
 #: Pictures of the wall (file names relative to the output folder).
 WALL_PICTURES = ("wall_damage.png", "wall_damage_back.png")
+#: Picture of the debris cloud (where there is one).
+DEBRIS_PICTURE = "debris_cloud.png"
 
 
 class AnalysisError(ValueError):
@@ -437,11 +439,18 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True,
                                              width, threat_fraction,
                                              results[-1]["perforated"]))
         views.append(PlateView(plate, labels, centre, width, intact, corners0))
+    debris, cloud = _debris(ppath, psteps[:k + 1], plates)
     result = {"frame": k, "time_us": time_us, "wall": results[-1], "layers": results[:-1],
-              "debris": _debris(ppath, psteps[:k + 1], plates)}
+              "debris": debris}
     try:
         if pictures:
-            _pictures(out, views, scene=str(summary.get("scene", out.name)), time_us=time_us)
+            scene = str(summary.get("scene", out.name))
+            _pictures(out, views, scene=scene, time_us=time_us)
+            if len(cloud["mass"]):
+                from hybrid_fx.plate_pictures import debris_map
+
+                debris_map(out / DEBRIS_PICTURE, cloud, plates, debris,
+                           title=f"{scene}: debris cloud, t = {debris['time_us']:.3g} us")
         (out / "analysis.json").write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
     except OSError as err:
         raise AnalysisError(f"{out}: expected a writable folder, found {err}") from None
@@ -464,8 +473,12 @@ def _wall_failure(ppath: Path, step: str, plate: PlateInfo, corners: Array,
             "rear_face_threatened": bool(threatened.any()), "threat_fraction": fraction}
 
 
-def _debris(ppath: Path, steps: list[str], plates: list[PlateInfo]) -> dict[str, float]:
-    """Debris-cloud measures in the last frame before the cloud reaches the next plate."""
+def _debris(ppath: Path, steps: list[str], plates: list[PlateInfo]
+            ) -> tuple[dict[str, float], dict[str, Array]]:
+    """Debris-cloud measures in the last frame before the cloud reaches the next plate.
+
+    Returns the measures and the cloud's particles (position, velocity, mass) for its picture.
+    """
     _, p0 = _read(ppath, steps[0], ("body", "mass", "density"))
     first = p0["body"] == plates[0].index
     if not first.any():
@@ -482,8 +495,9 @@ def _debris(ppath: Path, steps: list[str], plates: list[PlateInfo]) -> dict[str,
     else:  # the cloud had reached the next plate in every frame: use the chosen one
         t, p = _read(ppath, steps[-1], names)
         cloud = debris_mask(p["position"], p["body"], plates, cell)
+    particles = {k: p[k][cloud] for k in ("position", "velocity", "mass")}
     return debris_cloud(p["velocity"][cloud], p["mass"][cloud], plates[0].normal) | {
-        "time_us": t}
+        "time_us": t}, particles
 
 
 @dataclass(frozen=True)

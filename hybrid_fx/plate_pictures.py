@@ -1,4 +1,4 @@
-"""Face-on maps of a plate's damage, read at a glance (``hybrid-fx analyze``'s pictures).
+"""``hybrid-fx analyze``'s pictures: face-on maps of each plate's damage, the debris cloud.
 
 Each through-thickness column of a plate (:func:`hybrid_fx.analysis.plate_columns`) is drawn
 at its reference in-plane position as a rectangle of its cell's extents, in mm, with one of three
@@ -8,7 +8,8 @@ elements failed (the damaged region of ``analysis.json``); the back picture when
 element did (the rear face's spall and cratering). The hole that ``analysis.json`` measures is
 outlined and its two axes are drawn with their lengths; the title names the scene, the plate,
 the side and the simulated time. The colours are categories, so there is no colour bar.
-Serial; matplotlib (no display needed).
+The debris cloud is drawn from the side, coloured by speed with its colour bar (there the
+colour is a quantity). Serial; matplotlib (no display needed).
 """
 
 from __future__ import annotations
@@ -102,4 +103,47 @@ def plate_map(path: Path, *, title: str, centre: npt.NDArray[np.float64],
     extra, labels = ax.get_legend_handles_labels()
     ax.legend(handles=handles + extra, labels=[*names, *labels], fontsize="small",
               loc="upper right", framealpha=0.9)
+    fig.savefig(path, dpi=110)
+
+
+def debris_map(path: Path, cloud: dict, plates: list, measures: dict, *, title: str) -> None:
+    """The debris cloud from the side: depth behind the first plate against in-plane x [mm].
+
+    Args:
+        path: The PNG to write.
+        cloud: The cloud's ``position`` (n, 3) [cm], ``velocity`` (n, 3) [cm/us], ``mass``.
+        plates: The scene's plates, front to back (:func:`hybrid_fx.analysis.read_plates`).
+        measures: The cloud's ``analysis.json`` entry (leading-edge speed [km/s], spread
+            half-angle [deg], mass [g], time [us]), written on the picture.
+        title: The picture's title.
+    """
+    from matplotlib.figure import Figure
+
+    first = plates[0]
+    rel = cloud["position"] - first.face(-1.0)
+    depth = 10.0 * (rel @ -first.normal)  # mm behind the first plate's rear face
+    across = 10.0 * (rel @ first.in_plane_x)
+    speed = 10.0 * np.linalg.norm(cloud["velocity"], axis=1)  # km/s
+    fig = Figure(figsize=(7.0, 5.6), layout="constrained")
+    ax = fig.add_subplot()
+    if np.ptp(speed) > 1e-6 * max(float(speed.max()), 1e-30):
+        dots = ax.scatter(across, depth, c=speed, s=2.0, cmap="viridis", linewidths=0)
+        fig.colorbar(dots, ax=ax, label="speed [km/s]")
+    else:  # one speed: the colour would carry nothing, so no colour bar
+        ax.scatter(across, depth, s=2.0, color="C0", linewidths=0,
+                   label=f"all at {float(speed[0]):.3g} km/s")
+    ax.axhline(0.0, color="k", lw=1.0, label=f"{first.name} rear face")
+    for plate in plates[1:]:
+        front = 10.0 * float((plate.face(1.0) - first.face(-1.0)) @ -first.normal)
+        ax.axhline(front, color="0.4", lw=1.0, ls="--", label=f"{plate.name} front face")
+    # Square axes about the cloud, so that its spread reads as its angle.
+    top = max(float(depth.max()), 1e-3)
+    half = max(float(np.abs(across).max()), 0.5 * top)
+    ax.set(xlim=(-1.05 * half, 1.05 * half), ylim=(1.05 * top, -0.05 * top), aspect="equal",
+           xlabel=f"along {first.name}'s in-plane x [mm]",
+           ylabel=f"depth behind {first.name} [mm]  (the cloud moves down)",
+           title=f"{title}\nleading edge {measures['leading_edge_speed_km_s']:.2f} km/s, "
+                 f"spread half-angle {measures['spread_half_angle_deg']:.1f} deg, "
+                 f"{measures['mass_g']:.3g} g")
+    ax.legend(fontsize="small", loc="lower right", framealpha=0.9)
     fig.savefig(path, dpi=110)

@@ -305,7 +305,8 @@ def test_debris_is_measured_before_it_reaches_the_wall(tmp_path):
         run.position[k][lagging[:100]] = back - 0.05 * N  # within one cell of the back face
         run.velocity[k][lagging] = -0.9 * N  # fast, but not debris (front of or in the bumper)
         run.velocity[k][run.body == WALL] = -1.0 * N  # the wall's own particles never count
-    res = analyze_folder(run.write(), pictures=False)["debris"]
+    res = analyze_folder(run.write())["debris"]
+    assert (tmp_path / "debris_cloud.png").stat().st_size > 10_000  # drawn when there is one
     assert res["time_us"] == run.times[1]
     assert res["mass_g"] == pytest.approx(1800 * run.mass[0])
     assert res["spread_half_angle_deg"] == pytest.approx(20.0, abs=0.05)
