@@ -45,6 +45,15 @@ MIN_PAIRS_PER_THREAD = 20_000
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
+def _offset(x, i, j):
+    """x_i - x_j and its squared length; local."""
+    dx = x[i, 0] - x[j, 0]
+    dy = x[i, 1] - x[j, 1]
+    dz = x[i, 2] - x[j, 2]
+    return dx, dy, dz, dx * dx + dy * dy + dz * dz
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def contact_shape(q, stiffening):
     """Eq 5's kernel g(q) at q = r / 2h and dg/dq, stiffened by gamma = ``stiffening``.
 
@@ -63,9 +72,7 @@ def _density_range(lo, hi, pi, pj, r0, x, rho0, h, nhat, beta, stiffening, rho,
     """:func:`kernel_density` over the pairs [lo, hi); local."""
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
-        dx, dy, dz = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
-        r2 = dx * dx + dy * dy + dz * dz
-        r = np.sqrt(r2)
+        r = np.sqrt(_offset(x, i, j)[3])
         if r0[p] > 0.0:
             if r < r0[p] * (1.0 - REST_TOLERANCE):
                 q = r0[p] / r
@@ -126,8 +133,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
         visc_coef[p] = 0.0
-        ex, ey, ez = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
-        r2 = ex * ex + ey * ey + ez * ez
+        ex, ey, ez, r2 = _offset(x, i, j)
         # In the lists' skin (half the pairs): no force, and no approach that counts
         # (below); decided before the square root, sqrt(fl(reach^2)) being reach exactly.
         if r2 >= reach2:
