@@ -217,15 +217,18 @@ def hole_columns(labels: npt.NDArray[np.int64], centre: Array, width: Array,
 
 
 def plate_damage(labels: npt.NDArray[np.int64], centre: Array, width: Array,
-                 intact: npt.NDArray[np.bool_]) -> dict[str, Any]:
+                 intact: npt.NDArray[np.bool_],
+                 perforation: tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64],
+                                    npt.NDArray[np.bool_]]) -> dict[str, Any]:
     """Perforation, hole and damaged-region sizes [mm] and element counts of one plate.
 
     The hole is the largest connected set of perforated columns; ``holes`` counts the
     separate sets (stray perforated columns in the debris spray are holes of their own).
+    ``perforation`` is :func:`hole_columns` of the same columns.
     """
     m = len(centre)
     failed = np.bincount(labels, ~intact, m)
-    perforated, sets, hole = hole_columns(labels, centre, width, intact)
+    perforated, sets, hole = perforation
     damaged = failed > 0
     hole_mm = [10.0 * a for a in region_axes(centre[hole], width[hole])]
     # A region that reaches the plate's outermost columns is cut off by the plate's size:
@@ -252,6 +255,7 @@ def threatened_columns(labels: npt.NDArray[np.int64], intact: npt.NDArray[np.boo
     """Columns with at least ``fraction`` of their elements failed (perforated ones too)."""
     m = int(labels.max(initial=-1)) + 1
     failed = np.bincount(labels, ~intact, m)
+    # (1 - 1e-12): 0.7 * 10 elements reads 7.000000000000001, which 7 failed must meet.
     return failed >= fraction * np.bincount(labels, minlength=m) * (1.0 - 1e-12)
 
 
@@ -428,7 +432,9 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True,
                                 f"({len(key) - np.count_nonzero(intact)} new)")
         labels, centre, width = (plate_columns(corners0, plate) if len(key0) else
                                  (np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0)))
-        results.append({"name": plate.name} | plate_damage(labels, centre, width, intact))
+        perforation = hole_columns(labels, centre, width, intact)
+        results.append({"name": plate.name} | plate_damage(labels, centre, width, intact,
+                                                           perforation))
         if plate.role == "wall":
             order = np.argsort(key0)
             row = order[np.searchsorted(key0[order], key)]
@@ -438,7 +444,7 @@ def analyze_folder(out_dir: Path, frame: int = -1, *, pictures: bool = True,
             results[-1].update(_wall_failure(ppath, psteps[k], plate, corners, labels, intact,
                                              width, threat_fraction,
                                              results[-1]["perforated"]))
-        views.append(PlateView(plate, labels, centre, width, intact, corners0))
+        views.append(PlateView(plate, labels, centre, width, intact, perforation[2], corners0))
     debris, cloud = _debris(ppath, psteps[:k + 1], plates)
     result = {"frame": k, "time_us": time_us, "wall": results[-1], "layers": results[:-1],
               "debris": debris}
@@ -509,14 +515,13 @@ class PlateView:
     centre: Array
     width: Array
     intact: npt.NDArray[np.bool_]
+    hole: npt.NDArray[np.bool_]  # the measured hole's columns
     corners0: Array  # reference corners (n, 8, 3) [cm]
 
-    @property
     def depth(self) -> Array:
         """Each element's reference centroid along the normal [cm] (larger: nearer the front)."""
         return (self.corners0.mean(axis=1) - self.plate.center) @ self.plate.normal
 
-    @property
     def extent(self) -> Array:
         """Each column's mean in-plane extent (m, 2) [cm] along the plate's in-plane axes."""
         n, m = len(self.labels), len(self.centre)
@@ -537,10 +542,10 @@ def _pictures(out: Path, views: list[PlateView], *, scene: str, time_us: float) 
         name = re.sub(r"[^A-Za-z0-9_.-]", "_", plate.name) + "_damage.png"
         shots = (zip(WALL_PICTURES, ("front", "back"), strict=True) if plate.role == "wall"
                  else [(f"layer_{name}" if name in WALL_PICTURES else name, "front")])
-        _, _, hole = hole_columns(view.labels, view.centre, view.width, view.intact)
+        hole, depth, extent = view.hole, view.depth(), view.extent()
         frame = region_frame(view.centre[hole], view.width[hole]) if hole.any() else None
         for file, side in shots:
-            state = column_states(view.labels, view.intact, view.depth, side=side)
+            state = column_states(view.labels, view.intact, depth, side=side)
             plate_map(out / file, title=f"{scene}: {plate.name}, {side}, t = {time_us:.3g} us",
-                      centre=view.centre, extent=view.extent, state=state, hole=hole,
+                      centre=view.centre, extent=extent, state=state, hole=hole,
                       hole_frame=frame, mirror=side == "back")

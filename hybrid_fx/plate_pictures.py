@@ -36,16 +36,17 @@ def column_states(labels: npt.NDArray[np.int64], intact: npt.NDArray[np.bool_],
     """
     m = int(labels.max(initial=-1)) + 1
     failed = np.bincount(labels, ~intact, m)
-    state = np.where(failed > 0, 1, 0)
-    if side == "back":
+    if side == "front":
+        state = (failed > 0).astype(np.int64)
+    elif side == "back":
         order = np.lexsort((depth, labels))  # by column, rear element first
-        first = order[np.r_[True, labels[order][1:] != labels[order][:-1]]] if m else order
+        rear = order[np.r_[True, labels[order][1:] != labels[order][:-1]]] if m else order
         state = np.zeros(m, dtype=np.int64)
-        state[labels[first]] = np.where(intact[first], 0, 1)
-    elif side != "front":
+        state[labels[rear]] = ~intact[rear]
+    else:
         raise ValueError(f"side must be 'front' or 'back', given {side!r}")
     state[failed == np.bincount(labels, minlength=m)] = 2
-    return state.astype(np.int64)
+    return state
 
 
 def plate_map(path: Path, *, title: str, centre: npt.NDArray[np.float64],
