@@ -41,36 +41,43 @@ SHOT_SPHERE_DIAMETER = 0.953
 SHOT_SPEED = 0.67
 
 
+def shot_scene(cell_size: float, after_contact: float) -> dict:
+    """The shot's scene (a mapping as a scene file holds) at a cell size [cm].
+
+    ``after_contact`` is the simulated time after the sphere's surface reaches the plate [us]
+    (as benchmarks/lammps counts it). The sphere starts two cells and 0.25 mm above the plate
+    (a lattice sphere's outer particles lie up to 0.87 cells outside its surface, and the
+    contact kernel reaches 0.87 cells), and the end time adds that flight.
+    """
+    thickness, side = SHOT_PLATE
+    gap = 2.0 * cell_size + 0.025
+    end = after_contact + gap / SHOT_SPEED
+    return {"scene": {"name": "piekutowski", "end_time": end},
+            "output": {"interval": end / 8}, "resolution": {"cell_size": cell_size},
+            "bodies": [{"name": "plate", "type": "plate", "material": "aluminium",
+                        "thickness": thickness, "size": [side, side],
+                        "center": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},
+                       {"name": "projectile", "type": "sphere", "material": "aluminium",
+                        "diameter": SHOT_SPHERE_DIAMETER,
+                        "center": [0.0, 0.0, 0.5 * thickness + gap + 0.5 * SHOT_SPHERE_DIAMETER],
+                        "velocity": {"speed": SHOT_SPEED, "direction": [0.0, 0.0, -1.0]}}]}
+
+
 def shot_scene_file(folder: Path, *, cell_size: str, end_time: str) -> Path:
-    """Write the shot's scene file (TOML) into folder and return its path.
+    """Write :func:`shot_scene` (TOML) into folder as ``piekutowski.toml``; returns its path.
 
     Args:
-        folder: Where to write ``piekutowski.toml``.
+        folder: Where to write the file.
         cell_size: Cell size, a length with its unit ("0.5 mm").
-        end_time: Simulated time after the sphere's surface reaches the plate, with its unit
-            (as benchmarks/lammps counts it). The sphere starts two cells and 0.25 mm above
-            the plate (a lattice sphere's outer particles lie up to 0.87 cells outside its
-            surface, and the contact kernel reaches 0.87 cells), and the run's end time adds
-            that flight.
+        end_time: Simulated time after the sphere's surface reaches the plate, with its unit.
     """
+    from hybrid_fx.solvers.study import dumps_toml
     from hybrid_fx.units import Dimension, parse_quantity
 
-    cell = parse_quantity(cell_size, Dimension.LENGTH)
-    after = parse_quantity(end_time, Dimension.TIME)
-    thickness, side = SHOT_PLATE
-    gap = 2.0 * cell + 0.025
-    z = 0.5 * thickness + gap + 0.5 * SHOT_SPHERE_DIAMETER
-    lines = ["[scene]", 'name = "piekutowski"', f"end_time = {after + gap / SHOT_SPEED!r}",
-             "[output]", f"interval = {(after + gap / SHOT_SPEED) / 8!r}",
-             "[resolution]", f"cell_size = {cell!r}",
-             "[[bodies]]", 'name = "plate"', 'type = "plate"', 'material = "aluminium"',
-             f"thickness = {thickness!r}", f"size = [{side!r}, {side!r}]",
-             "center = [0.0, 0.0, 0.0]", "normal = [0.0, 0.0, 1.0]",
-             "[[bodies]]", 'name = "projectile"', 'type = "sphere"', 'material = "aluminium"',
-             f"diameter = {SHOT_SPHERE_DIAMETER!r}", f"center = [0.0, 0.0, {z!r}]",
-             f"velocity = {{ speed = {SHOT_SPEED!r}, direction = [0.0, 0.0, -1.0] }}"]
+    scene = shot_scene(parse_quantity(cell_size, Dimension.LENGTH),
+                       parse_quantity(end_time, Dimension.TIME))
     path = folder / "piekutowski.toml"
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(dumps_toml(scene))
     return path
 
 

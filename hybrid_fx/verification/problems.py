@@ -287,7 +287,7 @@ def shot_temperature(comm: MPI.Comm, cell_size: float, *, after_contact: float =
                      density: str | None = None) -> dict[str, Any]:
     """Temperature percentiles of the shocked particles of the sphere-on-plate shot.
 
-    The bench's shot (:data:`hybrid_fx.solvers.bench.SHOT_PLATE`: a 9.53 mm aluminium sphere
+    The bench's shot (:func:`hybrid_fx.solvers.bench.shot_scene`: a 9.53 mm aluminium sphere
     at 6.7 km/s, normal, on a 2 mm plate 30 mm wide), default numerics, evaluated
     ``after_contact`` [us] after the sphere's surface reaches the plate. Over the particles
     above :data:`SHOCKED_TEMPERATURE`: the median, 90th, 99th percentile and maximum
@@ -296,19 +296,11 @@ def shot_temperature(comm: MPI.Comm, cell_size: float, *, after_contact: float =
     """
     from hybrid_fx.eos import EquationOfState
     from hybrid_fx.hugoniot import shock_state
-    from hybrid_fx.solvers.bench import SHOT_PLATE, SHOT_SPEED, SHOT_SPHERE_DIAMETER
+    from hybrid_fx.solvers.bench import SHOT_SPEED, shot_scene
 
     wall0 = time.perf_counter()
-    thickness, side = SHOT_PLATE
-    gap = 2.0 * cell_size + 0.025  # as the bench's shot: beyond the contact kernel's reach
-    z = 0.5 * thickness + gap + 0.5 * SHOT_SPHERE_DIAMETER
-    end = gap / SHOT_SPEED + after_contact
-    doc = {"scene": {"end_time": end}, "resolution": {"cell_size": cell_size},
-           "bodies": [{"type": "plate", "name": "plate", "material": "aluminium",
-                       "thickness": thickness, "size": [side, side], "center": [0, 0, 0]},
-                      {"type": "sphere", "name": "projectile", "material": "aluminium",
-                       "diameter": SHOT_SPHERE_DIAMETER, "center": [0, 0, z],
-                       "velocity": {"speed": SHOT_SPEED, "direction": [0, 0, -1]}}]}
+    doc = shot_scene(cell_size, after_contact)
+    end = doc["scene"]["end_time"]
     sim = _sim(comm, doc, density=density)
     integ = sim.integrator
     integ.run_until(end, on_step=_watch(sim))
