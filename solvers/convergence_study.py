@@ -188,9 +188,9 @@ def plot(path: Path, name: str, h: list[float], q: dict[str, Any]) -> None:
     ax = fig.add_subplot()
     ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label="runs")
     if q.get("extrapolated") is not None:
-        ax.errorbar([0.0], [q["extrapolated"]], yerr=[q["error_bar"] or 0.0], fmt="s",
-                    capsize=5, color="C3", label=f"extrapolated (order {q['order'] or 0:.2g})"
-                    if q.get("order") is not None else "extrapolated")
+        order = "" if q.get("order") is None else f" (order {q['order']:.2g})"
+        ax.errorbar([0.0], [q["extrapolated"]], yerr=[q["error_bar"]], fmt="s", capsize=5,
+                    color="C3", label=f"extrapolated{order}")
     ax.set(xlabel="cell size [mm]", ylabel=name, title=f"{name}: {q['status']}")
     ax.set_xlim(left=-0.05 * max(p[0] for p in pts))
     ax.legend(fontsize="small")

@@ -315,13 +315,16 @@ def _limit_variant(data: dict[str, Any], limit: Limit, speed: Any, size: float,
     return Variant(name, values, _with(data, values), f"ballistic_limit ({name})")
 
 
-def _limit_scenes(study: Study) -> list[tuple[str, dict[str, Any]]]:
-    """(folder prefix, base scene) of each resolution a ballistic-limit search runs at."""
+def _limit_scenes(study: Study) -> list[tuple[Any, str, dict[str, Any]]]:
+    """(resolution value, folder prefix, base scene) of each resolution a search runs at.
+
+    One entry, (None, "", the study's scene), unless the study varies the resolution.
+    """
     if study.convergence is None:
-        return [("", study.data)]
+        return [(None, "", study.data)]
     key, values = study.convergence
-    return [(f"{v.name}/", v.data) for v in (_resolution_variant(study.data, key, x)
-                                             for x in values)]
+    return [(x, f"{v.name}/", v.data) for x, v in ((x, _resolution_variant(study.data, key, x))
+                                                   for x in values)]
 
 
 def _check(study: Study, variants: list[Variant]) -> None:
@@ -391,7 +394,7 @@ def load_study(path: str | Path, *, out: str | Path | None = None,
                     else _variants(file, raw["cases"], data, "cases"))
     study = Study(file, scene, data, Path(out or head.get("out", Path("out") / file.stem)),
                   jobs, settings, variants, limit, levels)
-    brackets = [_limit_variant(d, limit, v, size, prefix) for prefix, d in _limit_scenes(study)
+    brackets = [_limit_variant(d, limit, v, size, prefix) for _, prefix, d in _limit_scenes(study)
                 for v in limit.velocities for size in (limit.lo, limit.hi)] if limit else []
     _check(study, variants + brackets)
     if settings.ranks > 1 and _mpirun() is None:
@@ -489,15 +492,13 @@ def _run_one(study: Study, variant: Variant, runner: Runner) -> Outcome:
 
 
 def _search(study: Study, limit: Limit, speed: Any, runner: Runner,
-            records: list[tuple[Variant, Outcome]], scene: tuple[str, dict[str, Any]] = ("", {})
+            records: list[tuple[Variant, Outcome]], prefix: str, data: dict[str, Any]
             ) -> dict[str, Any]:
     """Bracket then bisect the perforating size at one speed; one ballistic_limit.csv row.
 
-    ``scene``: the folder prefix and base scene of the resolution searched at (default: the
-    study's scene).
+    ``prefix`` and ``data``: the folder prefix and base scene of the resolution searched at
+    (:func:`_limit_scenes`).
     """
-    prefix, data = scene if scene[1] else ("", study.data)
-
     def perforated(size: float) -> bool | None:
         variant = _limit_variant(data, limit, speed, size, prefix)
         outcome = _run_one(study, variant, runner)
@@ -639,26 +640,24 @@ def run_study(path: str | Path, *, out: str | Path | None = None, jobs: int | No
             searches = [(scene, v) for scene in _limit_scenes(study) for v in limit.velocities]
             found: list[list[tuple[Variant, Outcome]]] = [[] for _ in searches]
             rows = list(pool.map(lambda job, r: _search(study, limit, job[1], runner, r,
-                                                        job[0]), searches, found))
+                                                        *job[0][1:]), searches, found))
             records = [rec for part in found for rec in part]
             if study.convergence is None:
                 _write_csv(study.out / "ballistic_limit.csv", rows)
                 plot_limit(study.out / "ballistic_limit.png", rows)
             else:
                 key, values = study.convergence
-
-                def cell(x: Any) -> float:  # as meshed: any run of that resolution says
-                    head = f"{key}={_text(x)}/"
-                    return convergence_study.run_cell_size(key, x, next(
-                        (o.summary for v, o in records if v.name.startswith(head)
-                         and o.summary), {}))
-
-                cells = dict(zip(map(str, values), convergence_study.fill_cell_sizes(
-                    key, values, [cell(x) for x in values]), strict=True))
+                # Each resolution's cell size as meshed: any of its runs' summaries says.
+                summaries: dict[str, dict[str, Any]] = {str(x): {} for x in values}
+                for ((x, _, _), _), part in zip(searches, found, strict=True):
+                    summaries[str(x)] = summaries[str(x)] or next(
+                        (o.summary for _, o in part if o.summary), {})
+                cells = dict(zip(summaries, convergence_study.fill_cell_sizes(key, values, [
+                    convergence_study.run_cell_size(key, x, summaries[str(x)])
+                    for x in values]), strict=True))
                 convergence_study.write_limits(study.out, [
                     {"resolution": x, "cell_size_cm": cells[str(x)], **row}
-                    for row, x in zip(rows, [x for x in values for _ in limit.velocities],
-                                      strict=True)])
+                    for ((x, _, _), _), row in zip(searches, rows, strict=True)])
     finally:  # on Ctrl-C, start no more runs
         pool.shutdown(cancel_futures=True)
     write_results(study.out / "results.csv", records)
