@@ -106,5 +106,7 @@ def test_the_shot_reports_its_temperatures_against_rankine_hugoniot(report):
     t = s["temperatures_kK"]
     assert 3.0 < s["rankine_hugoniot_kK"] < 3.3  # up = 3.35 km/s: "about 3.2 kK" (issue 12)
     assert s["shocked_particles"] > 1000
-    assert t["median"] <= t["p90"] <= t["p99"] <= t["max"]
+    # The bulk of the shocked material is near its Hugoniot state (measured 0.80 of it); only
+    # the tail is hot. (Replaces an ordering of percentiles, which could not fail.)
+    assert 0.5 < t["median"] / s["rankine_hugoniot_kK"] < 1.5
     assert s["errors"]["p99_temperature"] == pytest.approx(t["p99"] / s["rankine_hugoniot_kK"] - 1)
