@@ -34,7 +34,7 @@ from hybrid_fx.particles import deformation, kernels, state
 from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.particles.stencil_density import STENCIL_FORMS, StencilDensity
 from hybrid_fx.scene import DENSITY_MODELS, VISCOSITY_UPDATES
-from hybrid_fx.step_bounds import StepBounds
+from hybrid_fx.step_bounds import StepBounds, StepPolicy
 from hybrid_fx.threads import zeros
 
 log = logging.getLogger(__name__)
@@ -69,6 +69,36 @@ class Fields:
     temperature: npt.NDArray[np.float64]
     sound_speed: npt.NDArray[np.float64]
     internal_energy: npt.NDArray[np.float64]
+
+
+@dataclass
+class _Inputs:
+    """What an evaluation's force passes read: owned and local (owned + halo) arrays."""
+
+    x: npt.NDArray[np.float64]
+    v: npt.NDArray[np.float64]
+    vmax2: float
+    xl: npt.NDArray[np.float64]
+    vl: npt.NDArray[np.float64]
+    mass_l: npt.NDArray[np.float64]
+    rho0_l: npt.NDArray[np.float64]
+    h_l: npt.NDArray[np.float64]
+    nhat_l: npt.NDArray[np.float64]
+    cv_l: npt.NDArray[np.float64]
+    a_l: npt.NDArray[np.float64]
+    a_ref_l: npt.NDArray[np.float64]
+    c_l: npt.NDArray[np.float64]
+    th_l: npt.NDArray[np.float64]
+    g_l: npt.NDArray[np.float64] | None
+    q_l: npt.NDArray[np.float64] | None
+    spring_l: npt.NDArray[np.float64] | None
+    rho: npt.NDArray[np.float64]
+    c: npt.NDArray[np.float64]
+    theta: npt.NDArray[np.float64]
+    pressure: npt.NDArray[np.float64]
+    level_l: npt.NDArray[np.int64] | None
+    stencil_active: npt.NDArray[np.bool_] | None
+    rebuilds: int
 
 
 class ParticleModel:
@@ -149,6 +179,13 @@ class ParticleModel:
                 self.elements = terms
         self._shear_c2 = np.zeros(particles.size_local)
         self._shear_version = -1  # the element state version _shear_c2 was computed at
+        #: The owned particles' step bins while a run steps by bins (None: one global step);
+        #: set by the integrator (:mod:`hybrid_fx.solvers.step_bins`).
+        self.bins_level: npt.NDArray[np.int64] | None = None
+        #: The inputs of the last evaluation by bins, for its terms regrouped (new bins).
+        self._last_inputs: tuple[_Inputs, npt.NDArray[np.float64]] | None = None
+        #: Element forces of each bin 0..top in the last evaluation by bins.
+        self.element_force_levels: list[npt.NDArray[np.float64]] = []
 
     # -- state layout ------------------------------------------------------------------
     @property
@@ -257,6 +294,36 @@ class ParticleModel:
             NumericalBlowUp: If a position, momentum, entropy or derived field is not finite
                 (raised on every rank, from a collective check).
         """
+        ev = self._inputs(t, y)
+        n, nb, d = self.size_local, self.nbr, self.dissipation
+        nl = ev.xl.shape[0]
+        force = zeros((nl, 3))
+        diss, heat, closing, damping, touching = (np.zeros(nl) for _ in range(5))
+        visc_coef = np.empty(nb.pi.shape[0])  # (every pair's is written)
+        kernels.pair_forces(nb.pi, nb.pj, nb.r0, ev.xl, ev.vl, ev.rho0_l, ev.h_l, ev.nhat_l,
+                            KERNEL_BETA, ev.a_l, ev.a_ref_l, ev.mass_l, ev.c_l, ev.th_l, ev.cv_l,
+                            d.linear, d.quadratic, d.conduction, nb.kernel_reach, force, diss,
+                            heat, closing, damping, visc_coef, touching,
+                            viscous_force=self.viscosity_update == "rates",
+                            stiffening=self.contact_stiffening)
+        if self.stencil is not None:
+            deformation.bond_forces(self._bonds, ev.xl, nb.x0, ev.g_l, ev.q_l, ev.spring_l, force)
+        if self.elements is not None:
+            self.element_force = self.elements.forces(ev.x)
+            force[:n] += self.element_force
+        self._bounds_and_checks(t, y, ev, force[:n], closing, damping, touching)
+        if out is None:
+            out = np.empty_like(y)
+        theta_s = np.empty(n)
+        # With the viscosity in the kicks, the rates carry conduction only.
+        heating = diss if self.viscosity_update == "rates" else np.zeros(nl)
+        state.pack_rates(ev.v, force, heating, heat, self.particles.mass, self.cv, ev.theta, y,
+                         _X_MIN, out, theta_s)
+        self.viscous = ViscousRecord(visc_coef, ev.vl, diss[:n], theta_s, damping[:n])
+        return out
+
+    def _inputs(self, t: float, y: npt.NDArray[np.float64]) -> _Inputs:
+        """An evaluation's first half: checks, lists, halo, density, EOS; collective."""
         n = self.size_local
         nb = self.nbr
         x = np.ascontiguousarray(y[:, :3])
@@ -286,67 +353,217 @@ class ParticleModel:
         eos_arrays(self.particles.material, rho_o, s, self.eos_params, self.eos_tables,
                    self.eos_grids, u, p, theta, c)
         a = m * p / rho_o**2
+        level_l = None
+        extra = () if self.bins_level is None else (self.bins_level.astype(np.float64),)
+        g_l = q_l = spring_l = None
         if self.stencil is not None:
             # The bond terms' factors a_ref, q_i, G_i and the fade's spring (0 where the
             # stencil term does not count), to the halo with a, c and theta.
-            a_l, c_l, th_l, a_ref_l, q_l, g_l, spring_l = nb.local_columns(
-                (a, c, theta, *terms.factors(a)))
+            a_l, c_l, th_l, a_ref_l, q_l, g_l, spring_l, *lev = nb.local_columns(
+                (a, c, theta, *terms.factors(a), *extra))
         else:
-            a_l, c_l, th_l = nb.local_columns((a, c, theta))
+            a_l, c_l, th_l, *lev = nb.local_columns((a, c, theta, *extra))
             a_ref_l = a_l
-        nl = xl.shape[0]
-        force = zeros((nl, 3))
-        diss, heat, closing, damping, touching = (np.zeros(nl) for _ in range(5))
-        visc_coef = np.empty(nb.pi.shape[0])  # (every pair's is written)
-        d = self.dissipation
-        kernels.pair_forces(nb.pi, nb.pj, nb.r0, xl, vl, rho0_l, h_l, nhat_l, KERNEL_BETA,
-                            a_l, a_ref_l, mass_l, c_l, th_l, cv_l, d.linear, d.quadratic,
-                            d.conduction, nb.kernel_reach, force, diss, heat, closing,
-                            damping, visc_coef, touching,
-                            viscous_force=self.viscosity_update == "rates",
-                            stiffening=self.contact_stiffening)
-        if self.stencil is not None:
-            deformation.bond_forces(self._bonds, xl, nb.x0, g_l, q_l, spring_l, force)
-        if self.elements is not None:
-            self.element_force = self.elements.forces(x)
-            force[:n] += self.element_force
+        if lev:
+            level_l = lev[0].astype(np.int64)
         self.fields = Fields(rho_o, p, theta, c, u)
+        return _Inputs(x=x, v=v, vmax2=vmax2, xl=xl, vl=vl, mass_l=mass_l, rho0_l=rho0_l,
+                       h_l=h_l, nhat_l=nhat_l, cv_l=cv_l, a_l=a_l, a_ref_l=a_ref_l, c_l=c_l,
+                       th_l=th_l, g_l=g_l, q_l=q_l, spring_l=spring_l, rho=rho_o, c=c,
+                       theta=theta, pressure=p, level_l=level_l,
+                       stencil_active=None if self.stencil is None else terms.active,
+                       rebuilds=nb.rebuilds)
+
+    def _bounds_and_checks(self, t: float, y: npt.NDArray[np.float64], ev: _Inputs,
+                           force: npt.NDArray[np.float64], closing: npt.NDArray[np.float64],
+                           damping: npt.NDArray[np.float64], touching: npt.NDArray[np.float64]
+                           ) -> None:
+        """An evaluation's step bounds, per particle and global, and its field checks; local."""
+        n, nb = self.size_local, self.nbr
+        c, rho_o = ev.c, ev.rho
+        if ev.stencil_active is not None:
+            # The stencil term can carry force with every bond stretched (a lateral
+            # stretch), whether or not a pair is compressed.
+            touching[:n] = np.maximum(touching[:n], ev.stencil_active)
+        #: What the per-particle bounds were made of (owned rows): closing, damping,
+        #: touching, density, sound speed.
+        self.bound_inputs = (closing[:n], damping[:n], touching[:n], rho_o, c,
+                             np.sqrt(np.einsum("ij,ij->i", ev.v, ev.v)))
+        wave, rate = self.particle_wave, self.particle_rate
+        self._particle_bounds(self.bound_inputs, wave, rate)
+        vmax2 = ev.vmax2
+        travel = 0.5 * nb.skin / np.sqrt(vmax2) if vmax2 > 0.0 else np.inf
+        self.bounds.tighten(wave=float(wave.min(initial=np.inf)),
+                            rate=float(rate.min(initial=np.inf)), travel=travel)
+        if not self.first_bad_field:
+            self.first_bad_field = diagnostics.first_bad_field(
+                t, y, self.particles, {"density": rho_o, "pressure": ev.pressure,
+                                       "temperature": ev.theta, "sound speed": c,
+                                       "force": force})
+        self._last_x = ev.x
+        self.evaluations += 1
+
+    # -- right-hand side by step bins ----------------------------------------------------
+    def rates_by_level(self, t: float, y: npt.NDArray[np.float64], top: int,
+                       occupied: npt.NDArray[np.bool_] | None = None
+                       ) -> npt.NDArray[np.float64]:
+        """The rates of the terms of each step bin 0..top, (top + 1, n, 7); collective.
+
+        Row k holds the forces and entropy rates of the terms in bin k (:attr:`bins_level`):
+        particle i's pressure and stencil terms in i's bin, a pair's viscosity and
+        conduction and an element's shear and tension in the finest bin of their particles
+        (docs/step_bins.md). Their sum over all bins is :meth:`rates` (to round-off). The
+        terms of the bins above ``top`` are not computed, nor those of the bins that
+        ``occupied`` (the same on every rank) marks empty (zero rows). Density and EOS are evaluated
+        for every particle. Also tightens :attr:`bounds` (complete only for the particles
+        of bins 0..top: every pair and element of theirs is in some computed bin) and
+        keeps :attr:`viscous` for kicks that weight bin k by 2^k.
+        """
+        assert self.bins_level is not None, "no step bins set"
+        if self.viscosity_update != "rates":
+            raise ValueError("step bins need numerics.viscosity_update = 'rates'")
+        ev = self._inputs(t, y)
+        rows, closing, damping, touching = self._level_passes(y, ev, top, occupied)
+        self._bounds_and_checks(t, y, ev, rows[:, :, 3:6].sum(axis=0), closing, damping,
+                                touching)
+        self._last_inputs = (ev, y)
+        return rows
+
+    def regrouped_rates(self, top: int, occupied: npt.NDArray[np.bool_] | None = None
+                        ) -> npt.NDArray[np.float64]:
+        """The last evaluation's terms grouped by the current :attr:`bins_level`; collective.
+
+        For the first kick after the bins changed (the terms are those of the last
+        :meth:`rates_by_level`, at its state; the elements' with their current state).
+        """
+        assert self._last_inputs is not None, "no evaluation by bins yet"
+        ev, y = self._last_inputs
+        if ev.rebuilds != self.nbr.rebuilds:
+            raise RuntimeError("the pair lists changed since the evaluation to regroup")
+        assert self.bins_level is not None
+        (lev,) = self.nbr.local_columns((self.bins_level.astype(np.float64),))
+        ev.level_l = lev.astype(np.int64)
+        return self._level_passes(y, ev, top, occupied)[0]
+
+    def _level_passes(self, y: npt.NDArray[np.float64], ev: _Inputs, top: int,
+                      occupied: npt.NDArray[np.bool_] | None
+                      ) -> tuple[npt.NDArray[np.float64], ...]:
+        """The per-bin force passes, rows (top + 1, n, 7), and the step-bound sums."""
+        n, nb, d = self.size_local, self.nbr, self.dissipation
+        nl = ev.xl.shape[0]
+        assert ev.level_l is not None
+        closing, damping, touching = (np.zeros(nl) for _ in range(3))
+        visc_coef = np.zeros(nb.pi.shape[0])
+        rows = np.empty((top + 1, n, BLOCK))
+        theta_s = np.empty(n)
+        weighted_diss = np.zeros(n)
+        element_forces = (self.elements.forces_by_level(ev.x, top, occupied)
+                          if self.elements is not None else [])
+        for k in range(top + 1):
+            if occupied is not None and not occupied[k]:
+                rows[k] = 0.0
+                continue
+            force = zeros((nl, 3))
+            diss, heat = np.zeros(nl), np.zeros(nl)
+            kernels.pair_forces(nb.pi, nb.pj, nb.r0, ev.xl, ev.vl, ev.rho0_l, ev.h_l,
+                                ev.nhat_l, KERNEL_BETA, ev.a_l, ev.a_ref_l, ev.mass_l, ev.c_l,
+                                ev.th_l, ev.cv_l, d.linear, d.quadratic, d.conduction,
+                                nb.kernel_reach, force, diss, heat, closing,
+                                np.zeros(nl), visc_coef, touching,
+                                stiffening=self.contact_stiffening, level=ev.level_l,
+                                pass_level=k)
+            if self.stencil is not None:
+                assert ev.g_l is not None and ev.q_l is not None and ev.spring_l is not None
+                deformation.bond_forces(self._bonds, ev.xl, nb.x0, ev.g_l, ev.q_l, ev.spring_l,
+                                        force, level=ev.level_l, pass_level=k)
+            if element_forces:
+                force[:n] += element_forces[k]
+            state.pack_rates(ev.v, force, diss, heat, self.particles.mass, self.cv, ev.theta,
+                             y, _X_MIN, rows[k], theta_s)
+            weighted_diss += np.ldexp(1.0, k) * diss[:n]
+        self.element_force_levels = element_forces
+        # The viscous rates, pair by pair in list order: the same sums whatever the bins.
+        kernels.pair_damping(nb.pi, nb.pj, visc_coef, ev.mass_l, damping)
+        # A kick weights bin k by 2^k: so do the record's coefficients and heating.
+        pair_level = np.minimum(ev.level_l[nb.pi], ev.level_l[nb.pj])
+        self.viscous = ViscousRecord(visc_coef * np.ldexp(1.0, pair_level), ev.vl,
+                                     weighted_diss, theta_s, damping[:n])
+        return rows, closing, damping, touching
+
+    def after_step_by_level(self, y: npt.NDArray[np.float64], top: int, finest: float,
+                            t: float, rows: npt.NDArray[np.float64],
+                            occupied: npt.NDArray[np.bool_] | None = None, *,
+                            step_level: int = 0) -> npt.NDArray[np.float64] | None:
+        """The element updates of bins 0..top at the end of their steps; the new state or None.
+
+        As :meth:`after_step`, for the elements of bins k <= top only, each for its own
+        step 2^k ``finest`` [us]. The fixed-steps law counts steps of bin ``step_level``
+        (the step the bounds asked for): an update of bin k stands for 2^(k - step_level)
+        of them. The rows of those bins (:meth:`rates_by_level`) get the change in their
+        element forces. Collective.
+        """
+        if self.elements is None:
+            return None
+        assert self.fields is not None
+        el = self.elements
+        released = el.inelastic_update(
+            np.ascontiguousarray(y[:, :3]), self.fields.temperature,
+            np.ldexp(finest, el.level),
+            v=(y[:, 3:6] / self.particles.mass[:, None] if el.rate_dependent else None),
+            due=el.level <= top, step_weight=np.ldexp(1.0, el.level - step_level), by_level=top,
+            occupied=occupied)
+        bad = self.comm.allreduce(el.first_non_finite(), op=MPI.MAX)
+        if bad:
+            raise NumericalBlowUp(f"non-finite {bad} at t = {t:.6g} us")
+        new = el.updated_forces_by_level
+        for k in range(top + 1):
+            state.add_force_change(rows[k], new[k], self.element_force_levels[k])
+        self.element_force_levels = new
+        out = y.copy()
+        out[:, 6] *= 1.0 + released / (self.particles.mass * self.cv * self.fields.temperature)
+        return out
+
+    def _particle_bounds(self, inputs: tuple[npt.NDArray[np.float64], ...],
+                         wave: npt.NDArray[np.float64], rate: npt.NDArray[np.float64]) -> None:
+        """Each owned particle's wave and rate bounds [us] from :attr:`bound_inputs`; local."""
+        closing, damping, touching, rho, c, _ = inputs
         # Elements add the shear wave speed: c^2 + 4/3 mu / rho0.
         # A particle with no force-carrying pair and no intact element is free: its sound
         # speed bounds nothing (hot free debris set the shot's step, docs/stability.md).
-        if self.stencil is not None:
-            # The stencil term can carry force with every bond stretched (a lateral
-            # stretch), whether or not a pair is compressed.
-            touching[:n] = np.maximum(touching[:n], terms.active)
         if self.elements is not None:
             if self._shear_version != self.elements.state_version:  # the same on all ranks
                 # Failed and damaged elements carry less shear wave: the bound follows them.
                 self._shear_c2 = self.elements.wave_speed_squared_shear()
                 self._shear_version = self.elements.state_version
             c_wave = np.sqrt(c * c + self._shear_c2)
-            touching[:n] = np.maximum(touching[:n], self._shear_c2 > 0.0)
+            touching = np.maximum(touching, self._shear_c2 > 0.0)
         else:
             c_wave = c
-        wave, rate = self.particle_wave, self.particle_rate
-        kernels.particle_step_bounds(self.particles.h, self.particles.rho0, rho_o, c_wave,
+        kernels.particle_step_bounds(self.particles.h, self.particles.rho0, rho, c_wave,
                                      closing, damping, touching, wave, rate)
-        travel = 0.5 * nb.skin / np.sqrt(vmax2) if vmax2 > 0.0 else np.inf
-        self.bounds.tighten(wave=float(wave.min(initial=np.inf)),
-                            rate=float(rate.min(initial=np.inf)), travel=travel)
-        if not self.first_bad_field:
-            self.first_bad_field = diagnostics.first_bad_field(
-                t, y, self.particles, {"density": rho_o, "pressure": p, "temperature": theta,
-                                       "sound speed": c, "force": force[:n]})
-        self._last_x = x
-        self.evaluations += 1
-        if out is None:
-            out = np.empty_like(y)
-        theta_s = np.empty(n)
-        # With the viscosity in the kicks, the rates carry conduction only.
-        heating = diss if self.viscosity_update == "rates" else np.zeros(nl)
-        state.pack_rates(v, force, heating, heat, m, self.cv, theta, y, _X_MIN, out, theta_s)
-        self.viscous = ViscousRecord(visc_coef, vl, diss[:n], theta_s, damping[:n])
-        return out
+
+    def own_steps(self, policy: StepPolicy, inputs: tuple[npt.NDArray[np.float64], ...]
+                  ) -> npt.NDArray[np.float64]:
+        """Each owned particle's own step [us] from kept :attr:`bound_inputs`; local.
+
+        The elements' shear term is the current element state's (a bin plan after the
+        step's inelastic update sees what a restart from that state sees).
+        """
+        wave, rate = np.empty(self.size_local), np.empty(self.size_local)
+        self._particle_bounds(inputs, wave, rate)
+        speed = inputs[5]
+        with np.errstate(divide="ignore"):
+            # The skin travel bound, per particle: no particle moves more than half the
+            # skin within its own step (its bin's step is what it moves between the
+            # evaluations of its terms).
+            travel = np.where(speed > 0.0, 0.5 * self.nbr.skin / speed, np.inf)
+        return np.minimum(policy.particle_steps(wave, rate), travel)
+
+    @property
+    def last_positions_local(self) -> npt.NDArray[np.float64]:
+        """Owned and halo positions [cm] of the last evaluation by bins (its pair lists)."""
+        assert self._last_inputs is not None, "no evaluation by bins yet"
+        return self._last_inputs[0].xl
 
     def viscous_relaxation(self, y: npt.NDArray[np.float64], duration: float
                            ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:

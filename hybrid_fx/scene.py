@@ -110,6 +110,10 @@ class Numerics:
             "rates" (explicit forces, the step bounded by the viscous rate) or "kick" (a
             limited pair relaxation within each kick; needs scheme "kdk"; no viscous step
             bound, so ``viscous_safety`` does not apply).
+        step_bins: The largest power-of-two step bin per particle [-] (0, the default: one
+            global step for every particle; k: a particle may step up to 2^k times the
+            finest step; needs scheme "kdk" and viscosity_update "rates";
+            docs/step_bins.md).
     """
 
     cfl: float = 0.4
@@ -123,6 +127,11 @@ class Numerics:
     energy_alarm: float = 0.25
     density: str = "affine_corrected"
     viscosity_update: str = "rates"
+    step_bins: int = 0
+
+
+#: The largest step bin a scene may ask for (a cycle of 2^10 finest steps).
+MAX_STEP_BINS = 10
 
 
 @dataclass(frozen=True)
@@ -477,6 +486,8 @@ def _numerics(r: _Reader, data: Any) -> Numerics:
             vals[key] = float(r.number(value, path, 1e-6, 1.0))
         elif key == "max_steps":
             vals[key] = int(r.number(value, path, 1, 10**12, integer=True))
+        elif key == "step_bins":
+            vals[key] = int(r.number(value, path, 0, MAX_STEP_BINS, integer=True))
         else:
             vals[key] = float(r.number(value, path, 0.0, 100.0))
     out = Numerics(**{**base.__dict__, **vals})
@@ -484,6 +495,10 @@ def _numerics(r: _Reader, data: Any) -> Numerics:
         raise r.fail("numerics.viscosity_update",
                      f"\"rates\" with scheme {out.scheme!r} (the kicks are kick-drift-kick's)",
                      out.viscosity_update)
+    if out.step_bins > 0 and (out.scheme != "kdk" or out.viscosity_update != "rates"):
+        raise r.fail("numerics.step_bins", f"0 with scheme {out.scheme!r} and viscosity_update "
+                     f"{out.viscosity_update!r} (bins need \"kdk\" and \"rates\")",
+                     out.step_bins)
     return out
 
 

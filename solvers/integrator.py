@@ -23,7 +23,7 @@ import numpy.typing as npt
 from mpi4py import MPI
 
 from hybrid_fx.model import BLOCK, NumericalBlowUp, ParticleModel
-from hybrid_fx.solvers import verlet
+from hybrid_fx.solvers import binned_verlet, verlet
 from hybrid_fx.step_bounds import StepBounds, StepPolicy
 
 PREFIX = "hfx_"
@@ -46,11 +46,13 @@ class Integrator:
         cfl: Courant number applied to the wave bound [-].
         viscous_safety: Fraction of the scheme's viscous stability limit used [-].
         petsc_options: Extra PETSc options (without the prefix), applied before setFromOptions.
+        step_bins: The largest step bin [-] (0: one global step). With bins each
+            :meth:`step` is a whole cycle of finest steps (:mod:`.binned_verlet`).
     """
 
     def __init__(self, comm: MPI.Comm, model: ParticleModel, y0: npt.NDArray[np.float64], *,
                  scheme: str, cfl: float, viscous_safety: float,
-                 petsc_options: dict[str, str] | None = None):
+                 petsc_options: dict[str, str] | None = None, step_bins: int = 0):
         from dolfinx.la.petsc import create_vector
         from petsc4py import PETSc
 
@@ -73,9 +75,16 @@ class Integrator:
             model.particles.mass, block=BLOCK,
             after_kick=None if kick_viscosity else self._exact_heating,
             relax=self._viscous_relaxation if kick_viscosity else None)
+        self._binned: binned_verlet.BinnedKickDriftKick | None = None
+        if step_bins > 0:
+            if scheme != "kdk" or kick_viscosity:
+                raise ValueError("step bins need numerics.scheme = 'kdk' and "
+                                 "numerics.viscosity_update = 'rates'")
+            self._binned = binned_verlet.BinnedKickDriftKick(model,
+                                                             after_kick=self._exact_heating)
         if scheme == "kdk":
             ts.setType(PETSc.TS.Type.PYTHON)
-            ts.setPythonContext(self._kdk)
+            ts.setPythonContext(self._binned if self._binned is not None else self._kdk)
         else:
             ts.setType(PETSc.TS.Type.RK)
             ts.setRKType(scheme)
@@ -91,6 +100,9 @@ class Integrator:
             opts.delValue(f"{PREFIX}{k}")
         if ts.getType() == PETSc.TS.Type.PYTHON and ts.getPythonContext() is None:
             ts.setPythonContext(self._kdk)  # -ts_type python named on the command line
+        if self._binned is not None and ts.getPythonContext() is not self._binned:
+            raise ValueError("--petsc: step bins need their own kick-drift-kick TS "
+                             "(numerics.step_bins = 0 for another TS type)")
         ts.setSolution(self.x)
         ts.setUp()
         self.ts = ts
@@ -110,6 +122,9 @@ class Integrator:
             interval = np.inf  # the relaxation has no viscous step bound
         self.policy = StepPolicy(cfl=cfl, rate_interval=interval,
                                  viscous_safety=viscous_safety)
+        #: The step bins' cycles, or None (one global step).
+        self.bins = (binned_verlet.BinnedCycle(comm, model, self.policy, max_level=step_bins)
+                     if self._binned is not None else None)
         #: How many steps each bound set ("wave", "rate", "travel", or "landing" for a step
         #: shortened to land on an output time).
         self.bound_counts: Counter[str] = Counter()
@@ -148,11 +163,13 @@ class Integrator:
     @property
     def kept_rates(self) -> npt.NDArray[np.float64] | None:
         """The rates a kick-drift-kick step opens with (n, 7), or None (RK, or not yet)."""
-        return self._kdk.rates if self.scheme == "kdk" else None
+        return self._kdk.rates if self.scheme == "kdk" and self._binned is None else None
 
     @property
     def evaluated_state(self) -> npt.NDArray[np.float64] | None:
         """The state (n, 7) the kept kick-drift-kick rates were evaluated at, or None."""
+        if self._binned is not None:
+            return self._binned.evaluated
         return self._kdk.evaluated if self.scheme == "kdk" else None
 
     def state(self) -> npt.NDArray[np.float64]:
@@ -186,6 +203,17 @@ class Integrator:
         self.ts.setTime(time)
         self.ts.setStepNumber(steps)
         self._kdk.rates = self._kdk.evaluated = None
+        if self.bins is not None and self._binned is not None:
+            # A checkpoint is at a sync point: the bins are planned again from there.
+            self._binned.rows = None
+            self.bins.first_step = steps
+            if evaluated is not None:
+                pending = self.model.bounds
+                state = np.array(evaluated, dtype=np.float64)
+                self.bins.start(time, state)
+                self._binned.evaluated = state
+                self.model.bounds = pending
+            return
         if self.scheme == "kdk" and evaluated is not None:
             pending = self.model.bounds
             state = np.array(evaluated, dtype=np.float64)
@@ -203,12 +231,17 @@ class Integrator:
             b = self.model.take_step_bounds()
         return b
 
-    def step(self, *, max_dt: float = np.inf) -> float:
+    def step(self, *, max_dt: float = np.inf, max_steps: int | None = None) -> float:
         """Take one step (at most ``max_dt``); returns the step; collective.
+
+        With step bins the step is a whole cycle of finest steps (at most ``max_steps`` of
+        them), from one sync point to the next; :attr:`steps` counts the finest steps.
 
         Raises:
             NumericalBlowUp: With the model's diagnosis if the state went non-finite.
         """
+        if self.bins is not None:
+            return self._cycle(max_dt, max_steps)
         from petsc4py import PETSc
 
         dt, bound = self.policy.step(self._bounds())
@@ -230,6 +263,75 @@ class Integrator:
             self.x.getArray()[:] = updated.ravel()
         self.ts.monitor(self.steps, self.time, self.x)
         return dt
+
+    def _cycle(self, max_dt: float, max_steps: int | None) -> float:
+        """One cycle of binned steps (:mod:`.binned_verlet`); its length [us]; collective."""
+        bins, ctx, model = self.bins, self._binned, self.model
+        assert bins is not None and ctx is not None
+        if ctx.rows is None and bins.sync_inputs is None:  # a run's start: one evaluation
+            bins.start(self.time, self.state())
+            ctx.evaluated = self.state()
+        try:
+            plan, level = bins.plan(model.take_step_bounds(), max_dt, max_steps)
+        except ValueError as err:
+            raise NumericalBlowUp(f"{err} at t = {self.time:.6g} us") from None
+        same = (ctx.rows is not None and model.bins_level is not None
+                and ctx.rows.shape[0] == plan.largest + 1
+                and np.array_equal(level, model.bins_level))
+        ctx.position, ctx.largest, ctx.finest = 0, plan.largest, plan.finest
+        if not self.comm.allreduce(int(same), op=MPI.MIN):
+            # New bins: the sync evaluation's terms regrouped for the cycle's first kick.
+            self._set_levels(level, plan.largest)
+            ctx.rows = model.regrouped_rates(plan.largest, ctx.occupied)
+        bins.cycles += 1
+        start = self.time
+        while ctx.position < plan.positions:
+            level = model.bins_level
+            assert level is not None
+            self.bound_counts[plan.bound] += 1
+            self.ts.setTimeStep(ctx.stride * plan.finest)
+            self._ts_step()
+            top = binned_verlet.boundary_top(ctx.position, plan.largest)
+            active = level <= top
+            bins.updates += int(np.count_nonzero(active))
+            updated = model.after_step_by_level(self.state(), top, plan.finest, self.time,
+                                                ctx.rows, ctx.occupied,
+                                                step_level=binned_verlet.HEADROOM)
+            if updated is not None:
+                self.x.getArray()[:] = updated.ravel()
+            if ctx.position < plan.positions:
+                model.bounds = StepBounds()  # the plan reads the sync evaluation's alone
+                finer = bins.refine(level, active, plan.finest)
+                if finer is not None:
+                    self._set_levels(finer, plan.largest)
+                    ctx.rows[: top + 1] = model.regrouped_rates(top, ctx.occupied)
+            self.ts.monitor(self.steps, self.time, self.x)
+        bins.keep_sync_inputs()
+        return self.time - start
+
+    def _set_levels(self, level: npt.NDArray[np.int64], largest: int) -> None:
+        """Put the particles (and elements) in these bins; collective."""
+        ctx, model, bins = self._binned, self.model, self.bins
+        assert ctx is not None and bins is not None
+        model.bins_level = level
+        if model.elements is not None:
+            model.elements.set_levels(level)
+        ctx.occupied = binned_verlet.occupancy(self.comm, level, largest)
+        finest = int(np.argmax(ctx.occupied))
+        ctx.stride = 1 << finest
+        bins.largest_used = max(bins.largest_used, largest - finest)
+
+    def _ts_step(self) -> None:
+        """One TS step, the model's own error raised rather than PETSc's code."""
+        from petsc4py import PETSc
+
+        try:
+            self.ts.step()
+        except PETSc.Error:
+            err, self._error = self._error, None
+            if err is not None:
+                raise err from None
+            raise
 
     def run_until(self, t_end: float, *, on_step: Callable[[float], None] | None = None
                   ) -> None:

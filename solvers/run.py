@@ -103,7 +103,8 @@ def set_up(comm: MPI.Comm, scene: Scene, *, petsc_options: dict[str, str] | None
     velocities = np.array([b.velocity.vector for b in scene.bodies])[particles.body]
     y0 = model.initial_state(velocities)
     integ = Integrator(comm, model, y0, scheme=num.scheme, cfl=num.cfl,
-                       viscous_safety=num.viscous_safety, petsc_options=petsc_options)
+                       viscous_safety=num.viscous_safety, petsc_options=petsc_options,
+                       step_bins=num.step_bins)
     phases = PhaseModel([scene.materials[n] for n in names], model.eos)
     return Simulation(scene, model, integ, names, time.perf_counter() - t0, phases)
 
@@ -198,9 +199,12 @@ def energy_watch(sim: Simulation, start_total: float | None = None
         integ.evaluate()
         start_total = sum(sim.model.energies(integ.state()))
     start = {"total": start_total}
+    checked = [integ.steps // ALARM_STEPS]
 
     def on_step(_dt: float) -> None:
-        if alarm > 0 and integ.steps % ALARM_STEPS == 0:
+        # Once per ALARM_STEPS steps: a step by bins is a cycle of several finest steps.
+        if alarm > 0 and integ.steps // ALARM_STEPS > checked[0]:
+            checked[0] = integ.steps // ALARM_STEPS
             _check_energy(sim, start, alarm)
 
     return on_step
@@ -284,12 +288,16 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     status, diagnosis = "completed", None
     watch = energy_watch(sim, start["total"])
     interrupt = _Interrupt()
+    asked = integ.steps // INTERRUPT_STEPS
     try:
         while integ.time < scene.end_time * (1 - 1e-12):
             if max_steps is not None and integ.steps >= max_steps:
                 status = "step limit"
                 break
-            if integ.steps % INTERRUPT_STEPS == 0 and interrupt.agreed(comm):
+            # Every INTERRUPT_STEPS steps (a step by bins is a cycle of several).
+            ask = integ.steps == 0 or integ.steps // INTERRUPT_STEPS > asked
+            asked = max(asked, integ.steps // INTERRUPT_STEPS)
+            if ask and interrupt.agreed(comm):
                 status = "interrupted"
                 log.warning("run interrupted at t = %.6g us: writing the last frame and the "
                             "summary", integ.time)
@@ -298,7 +306,8 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
                 raise NumericalBlowUp(f"reached numerics.max_steps = "
                                       f"{scene.numerics.max_steps} at t = {integ.time:.6g} us")
             target = min(next_frame, scene.end_time)
-            dt = integ.step(max_dt=target - integ.time)
+            dt = integ.step(max_dt=target - integ.time,
+                            max_steps=None if max_steps is None else max_steps - integ.steps)
             if bar is not None:
                 bar.update(dt)
             watch(dt)
@@ -444,6 +453,7 @@ def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int,
         "viscous_safety": integ.viscous_safety,
         "viscosity_update": model.viscosity_update,
         "steps_set_by": dict(integ.bound_counts),
+        "step_bins": _bins_summary(sim, n_global),
         "active_terms": sim.active_terms(),
         "materials": {n: {"eos": m.eos.value, "source": m.source,
                           "vaporisation_data": m.tillotson is not None,
@@ -456,6 +466,25 @@ def _summary(sim: Simulation, start: dict, end: dict, *, n_global: int,
         "units": "cm, g, us, Mbar, kK; energy in Mbar cm3 (1e5 J)",
         "bodies": body_records(sim.scene),
     }
+
+
+def _bins_summary(sim: Simulation, n_global: int) -> dict[str, Any] | None:
+    """What step bins did: particle updates against a global step's; collective (or None)."""
+    integ = sim.integrator
+    bins = integ.bins
+    if bins is None:
+        return None
+    comm = sim.model.comm
+    updates = comm.allreduce(bins.updates, op=MPI.SUM)
+    # The finest steps of this leg only (a restarted run's earlier legs are not counted).
+    global_updates = n_global * (integ.steps - bins.first_step)
+    return {"largest_bin": bins.max_level, "largest_bin_used": bins.largest_used,
+            "cycles": bins.cycles, "particle_updates": updates,
+            "particle_updates_global_step": global_updates,
+            "update_fraction": updates / global_updates if global_updates else 1.0,
+            "refined_particle_steps": comm.allreduce(bins.refined, op=MPI.SUM),
+            "regroups": bins.regroups,
+            "headroom_spent_particle_steps": comm.allreduce(bins.overruns, op=MPI.SUM)}
 
 
 def body_records(scene: Scene) -> list[dict[str, Any]]:

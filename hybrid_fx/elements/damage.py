@@ -65,7 +65,7 @@ def rate_form_increment(
     Pc: npt.ArrayLike,
     c_s: npt.ArrayLike,
     h: npt.ArrayLike,
-    dt: float,
+    dt: float | npt.NDArray[np.float64],
     D: npt.ArrayLike,
 ) -> npt.NDArray[np.float64]:
     """Rate-dependent normal damage over one step, eq 25 times dt; local.
@@ -78,7 +78,7 @@ def rate_form_increment(
         Pc: Critical pressure [Mbar].
         c_s: Local sound speed [cm/us].
         h: Local particle radius [cm].
-        dt: Step [us].
+        dt: Step [us] (or each element's, with step bins).
         D: Current normal damage [-].
 
     Returns:
@@ -121,7 +121,7 @@ def tuler_butcher_increment(
     threshold: npt.ArrayLike,
     exponent: npt.ArrayLike,
     impulse: npt.ArrayLike,
-    dt: float,
+    dt: float | npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
     """Increment of the Tuler-Butcher damage integral over one step, as a fraction of K; local.
 
@@ -137,7 +137,7 @@ def tuler_butcher_increment(
         threshold: sigma0, the tension below which no damage accrues [Mbar], >= 0.
         exponent: lambda [-], >= 0 (0: the time spent above sigma0 is what counts).
         impulse: K [Mbar^lambda us], > 0.
-        dt: Step [us].
+        dt: Step [us] (or each element's, with step bins).
 
     Returns:
         Increments [-], >= 0, broadcast shape of the arguments.

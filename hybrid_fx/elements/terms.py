@@ -41,10 +41,16 @@ from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.threads import zeros
 
 
-def _steps(*, history_max, threshold, n_f, damage):
-    """Eq 23-24 fixed-steps increment with a per-element n_f (rounded to whole steps)."""
+def _steps(*, history_max, threshold, n_f, damage, weight=1.0):
+    """Eq 23-24 fixed-steps increment with a per-element n_f (rounded to whole steps).
+
+    ``weight`` is the number of the run's finest steps the update stands for (an element
+    in step bin k is updated once every 2^k of them, :mod:`hybrid_fx.step_bins`): the law
+    counts finest steps, so an element fails as many finest steps after meeting its
+    criterion whatever its bin.
+    """
     met = np.asarray(history_max) > np.asarray(threshold)
-    return np.minimum(np.where(met, 1.0 / np.maximum(np.round(n_f), 1.0), 0.0),
+    return np.minimum(np.where(met, weight / np.maximum(np.round(n_f), 1.0), 0.0),
                       1.0 - np.clip(damage, 0.0, 1.0))
 
 
@@ -130,6 +136,8 @@ class ElementTerms:
         xc0 = particles.x[self.conn[:, 8]]
         self.V0p = reference_pyramid_volumes(x0, xc0)
         self.state = ElementState.intact(self.cells.size)
+        #: Each element's step bin: the finest of its 9 particles' (:meth:`set_levels`).
+        self.level = np.zeros(self.cells.size, dtype=np.int64)
         self.num_built = int(self.cells.size)
         #: Largest element tensile pressure seen so far, failed elements included [Mbar].
         self.max_tension = 0.0
@@ -177,7 +185,7 @@ class ElementTerms:
             return
         self.num_dropped += failed
         for name in ("cells", "conn", "B", "V0", "V0p", "mu", "kappa", "law", "h",
-                     "temperature"):
+                     "temperature", "level"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
         self.props = {k: v[keep] for k, v in self.props.items()}
         st = self.state
@@ -212,12 +220,14 @@ class ElementTerms:
         return np.array(self._f.getArray(readonly=True), dtype=np.float64).reshape(-1, 4)
 
     # -- forces -------------------------------------------------------------------------
-    def _kinematics(self, xg: npt.NDArray[np.float64]):
+    def _kinematics(self, xg: npt.NDArray[np.float64],
+                    mask: npt.NDArray[np.bool_] | None = None):
         """Per element: tension and shear energies, corner and centre forces, S, J.
 
         Returns (e1, e2, f_shear, f_tension, fcentre, S, J), the corner forces of shear and
-        of tension apart (damage scales them apart). Calls the compiled kernels directly on
-        buffers kept between calls (this is the hot path).
+        of tension apart (damage scales them apart), zero for the elements outside ``mask``
+        (None: every intact one). Calls the compiled kernels directly on buffers kept
+        between calls (this is the hot path).
         """
         n = self.size_local
         if not hasattr(self, "_buf"):
@@ -225,7 +235,7 @@ class ElementTerms:
         x, xc = self._buf["x"], self._buf["xc"]
         incidence.gather_corners(np.ascontiguousarray(xg), self.conn, x, xc)
         st = self.state
-        active = st.active
+        active = st.active if mask is None else st.active & mask
         e2, f, S, F = np.zeros(n), zeros((n, 8, 3)), zeros((n, 3, 3)), zeros((n, 3, 3))
         shear_kernel(x, self.B, self.V0, self.mu, st.d, st.Ep, active, e2, f, S, F)
         e1, fc, J = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 6))
@@ -255,6 +265,50 @@ class ElementTerms:
         incidence.scatter_scaled(self.conn, f_shear, f_tension, fcentre, ones, ones,
                                  np.empty(0), local)
         return self._reverse_add(local)[:, :3]
+
+    def set_levels(self, particle_level: npt.NDArray[np.int64]) -> None:
+        """Each element's step bin: the finest of its particles' bins; collective.
+
+        Args:
+            particle_level: The owned particles' step bins (:mod:`hybrid_fx.step_bins`).
+        """
+        lev = np.repeat(np.asarray(particle_level, dtype=np.float64)[:, None], 3, axis=1)
+        self.level = self._ghosted(lev)[:, 0][self.conn].min(axis=1).astype(np.int64)
+
+    def forces_by_level(self, x: npt.NDArray[np.float64], top: int,
+                        occupied: npt.NDArray[np.bool_] | None = None
+                        ) -> list[npt.NDArray[np.float64]]:
+        """The forces of the elements in each step bin 0..top on the owned particles; collective.
+
+        Element forces -d(U1 + U2)/dc (n, 3) per bin (:attr:`level`); the elements of the
+        bins above ``top`` are not computed, nor those of the bins ``occupied`` marks empty
+        on every rank (zeros). Sets :attr:`energy_local` to the computed elements' stored
+        energy (every element's when ``top`` is the largest bin).
+        """
+        xg = self._ghosted(x)
+        mask = self.level <= top
+        kin = self._kinematics(xg, mask)
+        e1, e2, f_shear, f_tension, fcentre, _, _ = kin
+        self._evaluated = (x.copy(), kin)
+        self.energy_local = float(e1.sum() + e2.sum())
+        ones = np.ones(self.size_local)
+        return [self._scatter_level(f_shear, f_tension, fcentre, ones, ones, level, occupied)
+                for level in range(top + 1)]
+
+    def _scatter_level(self, f_shear, f_tension, fcentre, keep2, keep1, level: int,
+                       occupied: npt.NDArray[np.bool_] | None) -> npt.NDArray[np.float64]:
+        """Scaled forces of the elements of one step bin on the owned particles; collective."""
+        if occupied is not None and not occupied[level]:
+            return np.zeros((self.particles.size_local, 3))
+        local = np.zeros((self._local_rows, 4))
+        sel = np.flatnonzero(self.level == level)
+        if sel.size == self.size_local:  # (all of them: no copies)
+            incidence.scatter_scaled(self.conn, f_shear, f_tension, fcentre, keep2, keep1,
+                                     np.empty(0), local)
+        elif sel.size:
+            incidence.scatter_scaled(self.conn[sel], f_shear[sel], f_tension[sel],
+                                     fcentre[sel], keep2[sel], keep1[sel], np.empty(0), local)
+        return np.ascontiguousarray(self._reverse_add(local)[:, :3])
 
     def _same_positions(self, x: npt.NDArray[np.float64], kept: tuple | None) -> bool:
         """Whether ``kept`` (a cache keyed by owned positions) is at ``x`` on every rank."""
@@ -318,17 +372,31 @@ class ElementTerms:
         return ""
 
     def inelastic_update(self, x: npt.NDArray[np.float64], theta: npt.NDArray[np.float64],
-                         dt: float, v: npt.NDArray[np.float64] | None = None
+                         dt: float | npt.NDArray[np.float64],
+                         v: npt.NDArray[np.float64] | None = None, *,
+                         due: npt.NDArray[np.bool_] | None = None,
+                         step_weight: float | npt.NDArray[np.float64] = 1.0,
+                         by_level: int | None = None,
+                         occupied: npt.NDArray[np.bool_] | None = None
                          ) -> npt.NDArray[np.float64]:
         """Plastic flow and damage at positions ``x``; the energy released per owned particle.
 
         Returns [Mbar cm3] per owned particle: 1/9 of each element's release to each of its
         particles. Collective. ``theta`` are the owned particles' temperatures [kK] (for
         melting and thermal softening: each element takes the mean of its 9 particles);
-        ``dt`` is the step just taken [us] (for the rate law, eq 25); ``v`` the owned
-        particles' velocities [cm/us], needed only by a rate-dependent yield stress.
+        ``dt`` is the step just taken [us] (for the rate law, eq 25), or each element's;
+        ``v`` the owned particles' velocities [cm/us], needed only by a rate-dependent
+        yield stress.
+
+        With step bins (:mod:`hybrid_fx.step_bins`) only the elements ``due`` (None: all)
+        are updated, each for its own ``dt`` and standing for ``step_weight`` finest steps
+        (the fixed-steps law's count); ``by_level`` = k also keeps the new forces of bins
+        0..k apart (:attr:`updated_forces_by_level`; zeros for the bins ``occupied`` marks
+        empty).
         """
         st, p = self.state, self.props
+        every = due is None
+        due_ = np.ones(self.size_local, dtype=bool) if due is None else due
         if self._same_positions(x, self._evaluated):
             # The step's evaluation was here, with this element state: its kinematics hold
             # (and its corner buffer, which the flow's shear recomputation below reads).
@@ -342,14 +410,15 @@ class ElementTerms:
         theta_e = np.empty(self.size_local)
         incidence.element_means(self.conn, np.ascontiguousarray(thg), theta_e)
         self.temperature = theta_e
-        st.theta_h = np.maximum(st.theta_h, np.clip(theta_e / p["melt_temperature"], 0, 1))
+        homologous = np.maximum(st.theta_h, np.clip(theta_e / p["melt_temperature"], 0, 1))
+        st.theta_h = homologous if every else np.where(due_, homologous, st.theta_h)
         rate = (self.strain_rate(x, v) if self.rate_dependent and v is not None
                 else np.zeros(self.size_local))
         y = yield_stress(eps_p=st.eps_p, strain_rate=rate, theta_h=st.theta_h, d=st.d,
                          Y0=p["yield_initial"], Ymax=p["yield_max"],
                          beta0=p["hardening_modulus"], n=p["hardening_exponent"],
                          beta1=p["strain_rate_hardening"], beta2=p["thermal_softening"])
-        active = st.active
+        active = st.active if every else st.active & due_
         # Only yielding elements flow; only they need the flow rule and a new shear energy.
         yielding = active & (effective_stress(S) > y)
         flowing = np.flatnonzero(yielding)
@@ -365,22 +434,27 @@ class ElementTerms:
                          f_shear, S, np.empty((self.size_local, 3, 3)))
         # The largest eigenvalue of S is at most its Frobenius norm sqrt(2) tau: elements
         # below the spall stress by that bound cannot pass the criterion this step.
-        near = np.flatnonzero(np.sqrt(2.0) * effective_stress(S) > p["spall_stress"])
+        near = np.flatnonzero((np.sqrt(2.0) * effective_stress(S) > p["spall_stress"]) & due_)
         if near.size:
             st.sigma_max[near] = np.maximum(st.sigma_max[near], dmg.max_principal(S[near]))
         tens = mean_tensile_pressure(J=J, V0p=self.V0p, kappa=self.kappa, D=st.D)
+        if not every:
+            tens = np.where(due_, tens, 0.0)
         st.p_max = np.maximum(st.p_max, tens)
         self.max_tension = max(self.max_tension, float(tens.max(initial=0.0)))
         n_f = p["damage_steps"]
+        w = step_weight
         dd = np.maximum(
-            _steps(history_max=st.sigma_max, threshold=p["spall_stress"], n_f=n_f, damage=st.d),
-            _steps(history_max=st.eps_p, threshold=p["failure_strain"], n_f=n_f, damage=st.d))
+            _steps(history_max=st.sigma_max, threshold=p["spall_stress"], n_f=n_f, damage=st.d,
+                   weight=w),
+            _steps(history_max=st.eps_p, threshold=p["failure_strain"], n_f=n_f, damage=st.d,
+                   weight=w))
         dD = np.zeros_like(st.D)
         for law in self.laws:
             sel = self.law == list(DamageLaw).index(law)
             if law is DamageLaw.STEPS:
                 inc = _steps(history_max=st.p_max, threshold=p["spall_stress"], n_f=n_f,
-                             damage=st.D)
+                             damage=st.D, weight=w)
             elif law is DamageLaw.RATE:
                 c_s = np.sqrt(self.kappa / self.particles.rho0[self.conn[:, 8]])
                 inc = dmg.rate_form_increment(P=tens, Pc=p["spall_stress"], c_s=c_s, h=self.h,
@@ -388,14 +462,18 @@ class ElementTerms:
             elif law is DamageLaw.TULER_BUTCHER:
                 # D stays 0 (the element keeps its full tension) until the integral is
                 # reached, then the element fails at once, as in Tuler & Butcher.
-                st.tension_integral[sel] += dmg.tuler_butcher_increment(
+                grow = dmg.tuler_butcher_increment(
                     P=tens[sel], threshold=p["tb_threshold"][sel],
-                    exponent=p["tb_exponent"][sel], impulse=p["tb_impulse"][sel], dt=dt)
+                    exponent=p["tb_exponent"][sel], impulse=p["tb_impulse"][sel],
+                    dt=dt if np.ndim(dt) == 0 else np.asarray(dt)[sel])
+                st.tension_integral[sel] += grow if every else grow * due_[sel]
                 inc = np.where(st.tension_integral >= 1.0, 1.0 - st.D, 0.0)
             else:
                 inc = dmg.limiting_increment(P=tens, Pc=p["spall_stress"], D=st.D)
             dD[sel] = inc[sel]
         melted = theta_e >= p["melt_temperature"]
+        if not every:
+            melted &= due_
         d_old, D_old = st.d, st.D
         st.d = np.where(melted, 1.0, st.d + dd * active)
         st.D = np.where(melted, 1.0, st.D + dD * active)
@@ -423,6 +501,11 @@ class ElementTerms:
         summed = self._reverse_add(local)
         self._cached = (x.copy(), np.ascontiguousarray(summed[:, :3]),
                         float((keep2 * e2).sum() + (keep1 * e1).sum()))
+        if by_level is not None:
+            #: The new forces of the updated elements of each bin 0..by_level (n, 3).
+            self.updated_forces_by_level = [
+                self._scatter_level(f_shear, f_tension, fcentre, keep2, keep1, level, occupied)
+                for level in range(by_level + 1)]
         self._drop_failed()
         self.state_version += 1
         return np.ascontiguousarray(summed[:, 3])

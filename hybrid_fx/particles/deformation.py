@@ -334,47 +334,54 @@ def gradient_density(b, a_inv, usable, count, nhat, w, rho0, rho_kernel, rho_eff
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, force):
+def _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, level, pass_level,
+                     force):
     """:func:`bond_forces` of the bonds of owned particles [lo, hi); each bond once."""
     for i in range(lo, hi):
         for k in range(start[i], start[i + 1]):
             j = other[k]
             if j < i:
                 continue  # a bond of two owned particles: its lower end takes it
+            wi = 1.0 if level[i] == pass_level else 0.0
+            wj = 1.0 if level[j] == pass_level else 0.0
+            if wi == 0.0 and wj == 0.0:
+                continue
             d0 = x0[j, 0] - x0[i, 0]
             d1 = x0[j, 1] - x0[i, 1]
             d2 = x0[j, 2] - x0[i, 2]
             ex, ey, ez = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2]
-            c = spring[i] + spring[j]
-            qs = q[i] + q[j]
+            c = wi * spring[i] + wj * spring[j]
+            qs = wi * q[i] + wj * q[j]
             if qs != 0.0:
                 r = np.sqrt(ex * ex + ey * ey + ez * ez)
                 phi, dphi = _fade(r / rest[k])
                 if dphi != 0.0 and phi != 0.0:  # (phi = 0 makes w = 0 and q = 0 at both ends)
                     c += qs * dphi / (phi * rest[k] * r)
             for a in range(3):
-                fa = ((g[i, 3 * a] + g[j, 3 * a]) * d0 + (g[i, 3 * a + 1] + g[j, 3 * a + 1]) * d1
-                      + (g[i, 3 * a + 2] + g[j, 3 * a + 2]) * d2)
+                fa = ((wi * g[i, 3 * a] + wj * g[j, 3 * a]) * d0
+                      + (wi * g[i, 3 * a + 1] + wj * g[j, 3 * a + 1]) * d1
+                      + (wi * g[i, 3 * a + 2] + wj * g[j, 3 * a + 2]) * d2)
                 e = ex if a == 0 else (ey if a == 1 else ez)
                 force[j, a] += fa - c * e
                 force[i, a] -= fa - c * e
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, force):
+def _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, level, pass_level, force):
     n = start.shape[0] - 1
     buf = np.empty((nt, force.shape[0], 3))  # bonds push both ends: one sum per thread
     for t in numba.prange(nt):
         buf[t] = 0.0
         lo, hi = chunk(n, t, nt)
-        _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, buf[t])
+        _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, level, pass_level,
+                         buf[t])
     for i in numba.prange(force.shape[0]):
         for t in range(nt):
             for a in range(3):
                 force[i, a] += buf[t, i, a]
 
 
-def bond_forces(bonds, x, x0, g, q, spring, force):
+def bond_forces(bonds, x, x0, g, q, spring, force, *, level=None, pass_level=0):
     """Add -dU0/dx of the stencil density's terms to force (n, 3) [g cm/us^2]; local.
 
     Bond (i, j) pushes j by (G_i + G_j) D_ij - (spring_i + spring_j) d_ij
@@ -394,10 +401,18 @@ def bond_forces(bonds, x, x0, g, q, spring, force):
             (:func:`hybrid_fx.particles.affine_correction.affine_correction`); 0 for the max
             form [g/us^2].
         force: (n, 3) accumulates the forces [g cm/us^2] (halo rows come out incomplete).
+        level: (n,) each particle's step bin, or None (all in bin 0): then only the terms of
+            the particles in bin ``pass_level`` push (:func:`.kernels.pair_forces`).
+        pass_level: The bin whose terms the call takes.
     """
     start, other, rest = bonds
+    if level is None:
+        level = np.zeros(x.shape[0], dtype=np.int64)
+        pass_level = 0
     nt = threads_for(start.shape[0] - 1, MIN_PARTICLES_PER_THREAD)
     if nt == 1:
-        _bond_force_rows(0, start.shape[0] - 1, start, other, rest, x, x0, g, q, spring, force)
+        _bond_force_rows(0, start.shape[0] - 1, start, other, rest, x, x0, g, q, spring, level,
+                         pass_level, force)
     else:
-        _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, force)
+        _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, level, pass_level,
+                            force)

@@ -127,12 +127,22 @@ def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, stiffening, rho, rh
 @numba.njit(cache=True, error_model="numpy")
 def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
                   c, theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force,
-                  force, dissipation, heat, closing, damping, visc_coef, touching):
+                  level, pass_level, force, dissipation, heat, closing, damping, visc_coef,
+                  touching):
     """:func:`pair_forces` over the pairs [lo, hi); local."""
     reach2 = reach * reach
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
-        visc_coef[p] = 0.0
+        # The pass takes the terms of its level: particle i's (its density's gradient),
+        # particle j's, and the pair's own (viscosity, conduction) at the finer end's level.
+        li, lj = level[i], level[j]
+        if li != pass_level and lj != pass_level:
+            continue
+        own_i = 1.0 if li == pass_level else 0.0
+        own_j = 1.0 if lj == pass_level else 0.0
+        pair_term = min(li, lj) == pass_level
+        if pair_term:
+            visc_coef[p] = 0.0
         ex, ey, ez, r2 = _offset(x, i, j)
         # In the lists' skin (half the pairs): no force, and no approach that counts
         # (below); decided before the square root, sqrt(fl(reach^2)) being reach exactly.
@@ -150,16 +160,17 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
                 active = True
                 q = r0[p] / r
                 dw = -3.0 * q * q * q / r
-                dudr = (a_ref[i] * rho0[j] / nhat[i] + a_ref[j] * rho0[i] / nhat[j]) * dw
+                dudr = (own_i * a_ref[i] * rho0[j] / nhat[i]
+                        + own_j * a_ref[j] * rho0[i] / nhat[j]) * dw
         elif r0[p] == 0.0:
             if r < 2.0 * h[j]:
                 active = True
                 _, dg = contact_shape(r / (2.0 * h[j]), stiffening)
-                dudr += a[i] * rho0[j] * beta * (dg / (2.0 * h[j]))
+                dudr += own_i * a[i] * rho0[j] * beta * (dg / (2.0 * h[j]))
             if r < 2.0 * h[i]:
                 active = True
                 _, dg = contact_shape(r / (2.0 * h[i]), stiffening)
-                dudr += a[j] * rho0[i] * beta * (dg / (2.0 * h[i]))
+                dudr += own_j * a[j] * rho0[i] * beta * (dg / (2.0 * h[i]))
         wx = v[i, 0] - v[j, 0]
         wy = v[i, 1] - v[j, 1]
         wz = v[i, 2] - v[j, 2]
@@ -183,7 +194,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
         fx = -dudr * ex
         fy = -dudr * ey
         fz = -dudr * ez
-        if approach < 0.0:
+        if approach < 0.0 and pair_term:
             speed = np.sqrt(wx * wx + wy * wy + wz * wz)
             mbar = 2.0 * mass[i] * mass[j] / (mass[i] + mass[j])
             hbar = 0.5 * (h[i] + h[j])
@@ -214,7 +225,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
 def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
                 visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
                 closing, damping, visc_coef, touching, *, viscous_force=True,
-                stiffening=0.0):
+                stiffening=0.0, level=None, pass_level=0):
     """Conservative, viscous and conduction terms of every pair; local.
 
     Args (arrays of owned + halo particles unless noted):
@@ -247,24 +258,35 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
             dissipation are still computed).
         stiffening: gamma of eq 5's stiffened kernel [-] (:func:`contact_shape`; 0: eq 5
             as printed).
+        level: (n,) each particle's step bin (:mod:`hybrid_fx.step_bins`), or None: every
+            particle in bin 0. With it the call takes only the terms of bin ``pass_level``:
+            particle i's pressure term where i is in that bin, and a pair's viscosity,
+            conduction and ``damping`` where the finer of its two particles is; the
+            other pairs are skipped and their ``visc_coef`` left as it was.
+        pass_level: The bin whose terms this call takes.
     """
     vf = 1.0 if viscous_force else 0.0
     m = pi.shape[0]
+    if level is None:
+        level = np.zeros(x.shape[0], dtype=np.int64)
+        pass_level = 0
     nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
         _forces_range(0, m, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                      c, theta, cv, visc_linear, visc_quadratic, conduction, reach, vf, force,
-                      dissipation, heat, closing, damping, visc_coef, touching)
+                      c, theta, cv, visc_linear, visc_quadratic, conduction, reach, vf, level,
+                      pass_level, force, dissipation, heat, closing, damping, visc_coef,
+                      touching)
     else:
         _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                        c, theta, cv, visc_linear, visc_quadratic, conduction, reach, vf, force,
-                        dissipation, heat, closing, damping, visc_coef, touching)
+                        c, theta, cv, visc_linear, visc_quadratic, conduction, reach, vf, level,
+                        pass_level, force, dissipation, heat, closing, damping, visc_coef,
+                        touching)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass, c,
-                    theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force, force,
-                    dissipation, heat, closing, damping, visc_coef, touching):
+                    theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force, level,
+                    pass_level, force, dissipation, heat, closing, damping, visc_coef, touching):
     m = pi.shape[0]
     n = force.shape[0]
     fbuf = np.empty((nt, n, 3))
@@ -275,8 +297,8 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_
         lo, hi = chunk(m, t, nt)
         _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
                       c, theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force,
-                      fbuf[t], sbuf[t, 0], sbuf[t, 1], sbuf[t, 2], sbuf[t, 3], visc_coef,
-                      sbuf[t, 4])
+                      level, pass_level, fbuf[t], sbuf[t, 0], sbuf[t, 1], sbuf[t, 2],
+                      sbuf[t, 3], visc_coef, sbuf[t, 4])
     for i in numba.prange(n):
         for t in range(nt):
             for d in range(3):
@@ -288,6 +310,21 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_
             damping[i] += sbuf[t, 3, i]
             if sbuf[t, 4, i] > touching[i]:
                 touching[i] = sbuf[t, 4, i]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def pair_damping(pi, pj, visc_coef, mass, damping):
+    """Damping += each pair's viscous rate coef_ij / m on both its particles; local.
+
+    One pass in list order (as :func:`pair_forces` adds them on one thread), so that the
+    sums do not depend on how the pairs were split into passes (step bins).
+    """
+    for p in range(pi.shape[0]):
+        k = visc_coef[p]
+        if k != 0.0:
+            i, j = pi[p], pj[p]
+            damping[i] += k / mass[i]
+            damping[j] += k / mass[j]
 
 
 @numba.njit(cache=True, error_model="numpy")

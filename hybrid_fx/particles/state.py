@@ -95,6 +95,21 @@ def drift_and_predict(y, rates, dt, mass, predicted):
 
 
 @numba.njit(cache=True, parallel=True)
+def drift_and_predict_by(y, rates, dt, half, mass, predicted):
+    """As :func:`drift_and_predict`, with the prediction's half kick ``half`` times ``rates``.
+
+    Step bins (:mod:`hybrid_fx.solvers.binned_verlet`) drift by their step ``dt`` and predict
+    with rates per finest step of the cycle: ``half`` is half that finest step [us].
+    """
+    for i in numba.prange(y.shape[0]):
+        for c in range(3):
+            y[i, c] += dt * y[i, 3 + c] / mass[i]
+            predicted[i, c] = y[i, c]
+        for c in range(3, y.shape[1]):
+            predicted[i, c] = y[i, c] + half * rates[i, c]
+
+
+@numba.njit(cache=True, parallel=True)
 def add_force_change(r, new, old):
     """r[:, 3:6] += new - old for rates r (n, block) and forces new, old (n, 3); in place."""
     for i in numba.prange(r.shape[0]):

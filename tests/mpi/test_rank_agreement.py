@@ -176,3 +176,35 @@ def test_tabulated_eos_hundred_steps_agree_to_1e_10(tmp_path):
     assert np.abs(frames[1]["position"] - frames[2]["position"]).max() < 1e-10 * span
     assert summaries[2]["energy_final"] == pytest.approx(summaries[1]["energy_final"],
                                                          rel=1e-10)
+
+
+def test_step_bins_agree_on_one_and_two_ranks_and_through_a_restart(tmp_path):
+    # The demo with step bins up to 3 through its first contact (0.3 us, about 120 finest
+    # steps): one and two ranks agree to round-off, and a run stopped at its frame at
+    # 0.15 us (a sync point) and restarted on two ranks goes on as the unbroken run; the
+    # summary says what the bins did.
+    text = DEMO.read_text()
+    assert "[numerics]" not in text
+    scene = tmp_path / "demo.toml"
+    scene.write_text(text.replace('interval = "', 'interval = "0.15 us"\n# was: "', 1)
+                     + "\n[numerics]\nstep_bins = 3\n")
+    runs = {"r1": (1, "0.3 us", ()), "r2": (2, "0.3 us", ()), "parts": (1, "0.15 us", ()),
+            "parts ": (2, "0.3 us", ("--restart",))}
+    for name, (ranks, end, extra) in runs.items():
+        done = hybrid_fx(ranks, "run", str(scene), "--out", str(tmp_path / name.strip()),
+                         "--end-time", end, "--no-progress", *extra, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+    whole = last_frame(tmp_path / "r1")
+    span = np.ptp(whole["position"], axis=0).max()
+    for other in ("r2", "parts"):
+        frame = last_frame(tmp_path / other)
+        assert np.array_equal(frame["key"], whole["key"])
+        assert np.abs(frame["position"] - whole["position"]).max() < 1e-10 * span
+    s1, s2, sp = (json.loads((tmp_path / n / "summary.json").read_text())
+                  for n in ("r1", "r2", "parts"))
+    assert s2["steps"] == s1["steps"] and sp["steps"] == s1["steps"] and sp["legs"] == 2
+    bins = s1["step_bins"]
+    assert bins["largest_bin"] == 3 and bins["cycles"] > 1
+    assert 0.0 < bins["update_fraction"] < 0.9  # fewer updates than one global step
+    assert bins["particle_updates"] == s2["step_bins"]["particle_updates"]
+    assert s1["momentum_rel_error"] < 1e-12

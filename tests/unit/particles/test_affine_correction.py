@@ -208,7 +208,8 @@ def test_bond_passes_do_not_depend_on_the_thread_count():
     assert np.abs(g).sum() > 0 and np.abs(spring).sum() > 0
     one, three = one_and_three_threads(
         deformation._bond_force_rows, deformation._bond_force_threads, n,
-        (*bonds(pairs, n), x, b["x"], np.ascontiguousarray(g), q, spring),
+        (*bonds(pairs, n), x, b["x"], np.ascontiguousarray(g), q, spring,
+         np.zeros(n, dtype=np.int64), 0),
         lambda: (np.zeros((n, 3)),))
     assert np.abs(one[0]).sum() > 0
     np.testing.assert_allclose(three[0], one[0], rtol=1e-12, atol=1e-14 * np.abs(one[0]).max())

@@ -240,7 +240,7 @@ def test_threaded_pair_passes_agree_with_one_thread_to_round_off():
     a = rng.uniform(0.0, 1e-4, n)
     common = (pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, 2.0, a, a, np.full(n, 1e-3),
               np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1, 1.0,
-              1.0)
+              1.0, np.zeros(n, dtype=np.int64), 0)
 
     one, three = one_and_three_threads(
         kernels._forces_range, kernels._forces_threads, len(pi), common,
@@ -253,3 +253,48 @@ def test_threaded_pair_passes_agree_with_one_thread_to_round_off():
     (w1,), (w3,) = one_and_three_threads(kernels._work_range, kernels._work_threads, len(pi),
                                          (pi, pj, one[5], v, vm), lambda: (np.zeros(n),))
     np.testing.assert_allclose(w3, w1, rtol=1e-12, atol=1e-14 * np.abs(w1).max())
+
+
+def test_the_bins_passes_partition_the_pair_terms():
+    # Given a compressed, jittered, moving block with pressure, viscosity and conduction, and
+    # its particles spread over three step bins, When the pair kernel runs once per bin
+    # (each pass taking the terms of its bin only), Then the passes' forces, dissipation,
+    # heat and damping add up to the one pass of every term (all in bin 0) to round-off;
+    # each pass's forces sum to zero (every term pushes its pair equally and oppositely);
+    # each pair's viscous coefficient is written by one pass only, its finer end's.
+    b, x, v, rng = jittered_block(4, seed=11)
+    n = len(x)
+    _, (pi, pj, r0) = density(b, x)
+    a = rng.uniform(1e-5, 1e-4, n)
+    args = (pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, a, np.full(n, 1e-3),
+            np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1, 1.0)
+
+    def one_pass(level, pass_level, coef):
+        out = (np.zeros((n, 3)), *(np.zeros(n) for _ in range(5)))
+        force, diss, heat, closing, damping, touching = out
+        kernels.pair_forces(*args, force, diss, heat, closing, damping, coef, touching,
+                            level=level, pass_level=pass_level)
+        return out
+
+    coef_all = np.zeros(len(pi))
+    whole = one_pass(None, 0, coef_all)
+    level = rng.integers(0, 3, n)
+    coef = np.full(len(pi), -1.0)  # (what no pass writes stays -1)
+    passes = [one_pass(level, k, coef) for k in range(3)]
+    for q in (0, 1, 2, 4):  # force, dissipation, heat, damping: sums over the passes
+        total = sum(p[q] for p in passes)
+        np.testing.assert_allclose(total, whole[q], rtol=1e-12,
+                                   atol=1e-14 * np.abs(whole[q]).max())
+    for q in (3, 5):  # closing speed, touching: the largest over the passes
+        np.testing.assert_array_equal(np.max([p[q] for p in passes], axis=0), whole[q])
+    assert np.abs(whole[0]).max() > 0 and whole[1].sum() > 0 and np.abs(whole[2]).max() > 0
+    for p in passes:
+        assert np.abs(p[0]).max() > 0
+        np.testing.assert_allclose(p[0].sum(axis=0), 0.0, atol=1e-13 * np.abs(p[0]).sum())
+    np.testing.assert_array_equal(coef, coef_all)  # every pair written, with the same value
+    # The bins the pass skips leave no trace: one particle's bin moved off every pass.
+    lone = level.copy()
+    lone[0] = 7
+    f = sum(one_pass(lone, k, np.zeros(len(pi)))[0] for k in range(3))
+    ours = (pi == 0) | (pj == 0)
+    assert not np.allclose(f, whole[0]) and np.count_nonzero(ours) > 0
