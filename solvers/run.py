@@ -254,6 +254,10 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
              ("viscosity relaxed around each step (no viscous step bound)"
               if model.viscosity_update == "kick"
               else f"viscous safety {integ.viscous_safety:.3g}"), scene.end_time)
+    if integ.bins is not None and comm.rank == 0:  # once, not per rank
+        log.warning("numerics.step_bins = %d: step bins are experimental (slower than one "
+                    "global step and less accurate on the shots measured, docs/step_bins.md)",
+                    integ.bins.max_level)
     until = None if ckpt is None else float(ckpt.scalars["time_us"])
     series = output.ParticleSeries(comm, out, resume_until=until)
     cells = (output.ParticleSeries(comm, out, "elements", cells=True, resume_until=until)
