@@ -14,11 +14,11 @@ stepping (impulse, r-RESPA) form of kick-drift-kick described in docs/step_bins.
 
 A cycle is 2^K finest steps (K the largest bin in use). The bins are chosen at the start of
 each cycle (a sync point, where every bin's period ends) from each particle's own step
-bounds (the skin travel bound per particle among them), kept within one bin of every
-neighbour within the kernel reach (:func:`hybrid_fx.step_bins.limit_bins`), and the cycle is
+bounds (the skin travel bound per particle among them), rising by at most one bin per
+:data:`LIMITER_HOPS` neighbour hops within the kernel reach, and the cycle is
 shortened to land on output times. Within a cycle a particle may only go to a finer bin, at
 a boundary of its own, when the bounds evaluated there ask for it (with its neighbours at a
-boundary kept within one bin of it): the plan leaves :data:`HEADROOM` bins below the
+boundary kept within the limiter's reach of it): the plan leaves :data:`HEADROOM` bins below the
 finest step the bounds ask for at the sync point, and the steps taken are those of the
 finest bin in use. Only at sync points is the state complete (every kick closed): output,
 energy checks and checkpoints happen there, and the integrator steps a whole cycle at once.
@@ -47,11 +47,17 @@ from hybrid_fx.step_bins import assign_bins
 from hybrid_fx.step_bounds import StepBounds, StepPolicy
 
 #: Bins left below the finest step a cycle's plan asks for, for particles whose bounds
-#: shrink within the cycle (a factor 2^HEADROOM).
-HEADROOM = 2
+#: shrink within the cycle (a factor 2^HEADROOM). Two took 1.6x the steps of one on the
+#: shot for a hardly smaller error (docs/step_bins.md).
+HEADROOM = 1
 #: A particle at a boundary goes to a finer bin when its own step has fallen below this
-#: fraction of its bin's step [-] (1: whenever the bounds ask).
-REFINE_BELOW = 1.0
+#: fraction of its bin's step [-] (1: whenever the bounds ask). 0.7 keeps a particle
+#: within its stability limits (Courant 0.4 / 0.7, viscous 0.6 / 0.7 of the interval) and
+#: spares the halvings of small dips.
+REFINE_BELOW = 0.7
+#: Neighbour hops per bin of the limiter [-] (1: neighbours at most one bin apart, as
+#: Saitoh & Makino's strictest). On the shot one hop gave 10x the energy error of four.
+LIMITER_HOPS = 4
 
 
 def boundary_top(position: int, largest: int) -> int:
@@ -226,9 +232,10 @@ class BinnedCycle:
 
         The step the bounds ask for is the global scheme's (shortened to ``max_dt``), and
         the cycle's finest step is :data:`HEADROOM` bins below it. Each particle's bin is
-        the largest power of two of the finest step within its own step, limited to one
-        above every neighbour within the kernel reach, and to a cycle within ``max_dt``
-        and ``max_steps`` steps of the asked-for length.
+        the largest power of two of the finest step within its own step, rising by at most
+        one bin per :data:`LIMITER_HOPS` hops between neighbours within the kernel reach,
+        and limited to a cycle within ``max_dt`` and ``max_steps`` steps of the asked-for
+        length.
         """
         step, bound = self.policy.step(bounds)
         if not np.isfinite(step) or step <= 0.0:
@@ -272,23 +279,27 @@ class BinnedCycle:
 
     def _limited(self, k: npt.NDArray[np.int64], free: npt.NDArray[np.bool_]
                  ) -> npt.NDArray[np.int64]:
-        """Bins within one of every neighbour within the kernel reach; only ``free`` move."""
+        """Bins rising one per LIMITER_HOPS hops within the kernel reach; only ``free`` move."""
         nb = self.model.nbr
         xl = self.model.last_positions_local
         d = xl[nb.pi] - xl[nb.pj]
         near = np.einsum("ij,ij->i", d, d) < nb.kernel_reach**2
         pi, pj = nb.pi[near], nb.pj[near]
         n = k.size
-        fixed = k[~free]
+        hops = LIMITER_HOPS
+        k = k * hops  # (on a scale of 1/hops bin: one bin per `hops` neighbour hops)
         for _ in range(int(self.comm.allreduce(int(k.max(initial=0)), op=MPI.MAX)) + 2):
+            # A Jacobi sweep (every bin from the last sweep's, halo included): one hop per
+            # sweep on any number of ranks, and a fixed particle never passes on a bin
+            # lowered within the sweep.
             (as_float,) = nb.local_columns((k.astype(np.float64),))
             kl = as_float.astype(np.int64)
-            np.minimum.at(kl, pi, kl[pj] + 1)
-            np.minimum.at(kl, pj, kl[pi] + 1)
-            new = kl[:n]
-            new[~free] = fixed
+            cand = kl.copy()
+            np.minimum.at(cand, pi, kl[pj] + 1)
+            np.minimum.at(cand, pj, kl[pi] + 1)
+            new = np.where(free, cand[:n], k)
             done = np.array_equal(new, k)
             k = new
             if self.comm.allreduce(int(done), op=MPI.MIN):
                 break
-        return k
+        return k // hops

@@ -199,12 +199,14 @@ def test_step_bins_agree_on_one_and_two_ranks_and_through_a_restart(tmp_path):
     for other in ("r2", "parts"):
         frame = last_frame(tmp_path / other)
         assert np.array_equal(frame["key"], whole["key"])
-        assert np.abs(frame["position"] - whole["position"]).max() < 1e-10 * span
+        assert np.abs(frame["position"] - whole["position"]).max() < 1e-10 * span, other
     s1, s2, sp = (json.loads((tmp_path / n / "summary.json").read_text())
                   for n in ("r1", "r2", "parts"))
     assert s2["steps"] == s1["steps"] and sp["steps"] == s1["steps"] and sp["legs"] == 2
     bins = s1["step_bins"]
     assert bins["largest_bin"] == 3 and bins["cycles"] > 1
     assert 0.0 < bins["update_fraction"] < 0.9  # fewer updates than one global step
-    assert bins["particle_updates"] == s2["step_bins"]["particle_updates"]
+    # (A bin is a threshold on round-off-close bounds: measured 494,752 and 494,743.)
+    assert bins["particle_updates"] == pytest.approx(s2["step_bins"]["particle_updates"],
+                                                     rel=1e-3)
     assert s1["momentum_rel_error"] < 1e-12

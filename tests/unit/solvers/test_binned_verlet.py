@@ -52,13 +52,16 @@ def run_blocks(sim, t_end=0.4):
             float(np.abs(p0).max()), y)
 
 
-def test_bins_keep_momentum_to_round_off_and_the_energy_bounded():
+def test_bins_keep_momentum_to_round_off_and_the_energy_bounded(monkeypatch):
     # Given the blocks colliding (pressure, stencil, viscosity, conduction and elements),
-    # When they step with bins up to 2 (the particles far from the contact coarser), Then
-    # momentum is conserved to round-off (every term's impulses sum to zero), the bins
-    # did fewer particle updates than a global step, the particles the contact reached
-    # within a cycle went to finer bins there, and the energy error stays within 5e-3
-    # (measured 2026-12-20: 7.1e-4 in 30 steps, 236 particles refined within cycles).
+    # When they step with bins up to 2 (the particles far from the contact coarser; the
+    # limiter at one bin per hop and refinement whenever a bound asks, so that these small
+    # blocks have coarse particles at all), Then momentum is conserved to round-off (every
+    # term's impulses sum to zero), the bins did fewer particle updates than a global
+    # step, the particles the contact reached within a cycle went to finer bins there, and
+    # the energy error stays within 5e-3 (measured 2026-12-20: 7.1e-4 in 30 steps).
+    monkeypatch.setattr(binned_verlet, "LIMITER_HOPS", 1)
+    monkeypatch.setattr(binned_verlet, "REFINE_BELOW", 1.0)
     sim = blocks(step_bins=2)
     err, dp, p_scale, _ = run_blocks(sim)
     bins = sim.integrator.bins
@@ -98,3 +101,37 @@ def test_one_bin_for_every_particle_is_the_global_step_bit_for_bit(monkeypatch):
 def test_bins_need_kick_drift_kick_with_the_viscosity_in_the_rates(numerics, match):
     with pytest.raises(SceneError, match=match):
         parse_scene(plate_scene(**numerics))
+
+
+@pytest.mark.parametrize("hops", [1, 4])
+def test_the_limiter_reaches_its_fixed_point_on_any_number_of_ranks(monkeypatch, hops):
+    # Given random bins on the blocks and half the particles free to move (those at a
+    # boundary), When the limiter runs, Then fixed particles keep their bins and each free
+    # particle's bin (on the scale of 1/hops bin) is the least of its own and its neighbours'
+    # within the kernel reach plus one: the fixed point, the same on any partition. (A
+    # sweep that passed on bins lowered within it once made 1 and 2 ranks differ.)
+    monkeypatch.setattr(binned_verlet, "LIMITER_HOPS", hops)
+    sim = blocks(step_bins=3)
+    model, bins = sim.model, sim.integrator.bins
+    bins.start(0.0, sim.integrator.state())
+    key = model.particles.key
+    k0 = np.random.default_rng(2).integers(0, 8, key.max() + 1)[key].astype(np.int64)
+    free = np.random.default_rng(5).random(key.max() + 1)[key] < 0.5
+    k = bins._limited(k0.copy(), free)
+    np.testing.assert_array_equal(k[~free], k0[~free])
+    assert MPI.COMM_WORLD.allreduce(int(np.count_nonzero(k != k0))) > 0
+    # the fixed point, scaled: s_i = min(hops k0_i, min_j s_j + 1) for free i
+    nb = model.nbr
+    xl = model.last_positions_local
+    d = xl[nb.pi] - xl[nb.pj]
+    near = np.einsum("ij,ij->i", d, d) < nb.kernel_reach**2
+    pi, pj = nb.pi[near], nb.pj[near]
+    s = hops * k0  # the free ones' fixed point, found anew by many Jacobi sweeps here
+    for _ in range(8 * hops + 2):
+        (sl,) = nb.local_columns((s.astype(np.float64),))
+        sl = sl.astype(np.int64)
+        cand = sl.copy()
+        np.minimum.at(cand, pi, sl[pj] + 1)
+        np.minimum.at(cand, pj, sl[pi] + 1)
+        s = np.where(free, cand[: k.size], hops * k0)
+    np.testing.assert_array_equal(k, s // hops)
