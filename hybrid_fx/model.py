@@ -44,7 +44,7 @@ log = logging.getLogger(__name__)
 KERNEL_BETA = 3.0 / 8.0
 BLOCK = 7
 #: Floor of the entropy variable X = exp(s/c_v): conduction may cool a particle, never to 0 K.
-_X_MIN = 1e-300
+X_MIN = 1e-300
 
 
 class InitialContact(ValueError):
@@ -72,7 +72,7 @@ class Fields:
 
 
 @dataclass
-class _Inputs:
+class EvaluationInputs:
     """What an evaluation's force passes read: owned and local (owned + halo) arrays."""
 
     x: npt.NDArray[np.float64]
@@ -96,7 +96,6 @@ class _Inputs:
     c: npt.NDArray[np.float64]
     theta: npt.NDArray[np.float64]
     pressure: npt.NDArray[np.float64]
-    level_l: npt.NDArray[np.int64] | None
     stencil_active: npt.NDArray[np.bool_] | None
     rebuilds: int
 
@@ -179,13 +178,6 @@ class ParticleModel:
                 self.elements = terms
         self._shear_c2 = np.zeros(particles.size_local)
         self._shear_version = -1  # the element state version _shear_c2 was computed at
-        #: The owned particles' step bins while a run steps by bins (None: one global step);
-        #: set by the integrator (:mod:`hybrid_fx.solvers.step_bins`).
-        self.bins_level: npt.NDArray[np.int64] | None = None
-        #: The inputs of the last evaluation by bins, for its terms regrouped (new bins).
-        self._last_inputs: tuple[_Inputs, npt.NDArray[np.float64]] | None = None
-        #: Element forces of each bin 0..top in the last evaluation by bins.
-        self.element_force_levels: list[npt.NDArray[np.float64]] = []
 
     # -- state layout ------------------------------------------------------------------
     @property
@@ -214,6 +206,11 @@ class ParticleModel:
         return self.nbr.rebuilds
 
     @property
+    def bonds(self) -> deformation.Bonds | None:
+        """The owned particles' reference bonds in the current pair list (stencil forms)."""
+        return self._bonds
+
+    @property
     def max_halo(self) -> int:
         """Largest number of halo particles held so far on this rank."""
         return self.nbr.max_halo
@@ -228,7 +225,7 @@ class ParticleModel:
 
     def entropy(self, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Total entropy S = m c_v ln X of each owned particle [Mbar cm3/kK] (local)."""
-        return self.particles.mass * self.cv * np.log(np.maximum(y[:, 6], _X_MIN))
+        return self.particles.mass * self.cv * np.log(np.maximum(y[:, 6], X_MIN))
 
     def entropy_variable(self, S: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """The state's X = exp(S / (m c_v)) for total entropies S (local)."""
@@ -294,7 +291,7 @@ class ParticleModel:
             NumericalBlowUp: If a position, momentum, entropy or derived field is not finite
                 (raised on every rank, from a collective check).
         """
-        ev = self._inputs(t, y)
+        ev, _ = self.evaluation_inputs(t, y)
         n, nb, d = self.size_local, self.nbr, self.dissipation
         nl = ev.xl.shape[0]
         force = zeros((nl, 3))
@@ -311,19 +308,25 @@ class ParticleModel:
         if self.elements is not None:
             self.element_force = self.elements.forces(ev.x)
             force[:n] += self.element_force
-        self._bounds_and_checks(t, y, ev, force[:n], closing, damping, touching)
+        self.record_bounds(t, y, ev, force[:n], closing, damping, touching)
         if out is None:
             out = np.empty_like(y)
         theta_s = np.empty(n)
         # With the viscosity in the kicks, the rates carry conduction only.
         heating = diss if self.viscosity_update == "rates" else np.zeros(nl)
         state.pack_rates(ev.v, force, heating, heat, self.particles.mass, self.cv, ev.theta, y,
-                         _X_MIN, out, theta_s)
+                         X_MIN, out, theta_s)
         self.viscous = ViscousRecord(visc_coef, ev.vl, diss[:n], theta_s, damping[:n])
         return out
 
-    def _inputs(self, t: float, y: npt.NDArray[np.float64]) -> _Inputs:
-        """An evaluation's first half: checks, lists, halo, density, EOS; collective."""
+    def evaluation_inputs(self, t: float, y: npt.NDArray[np.float64],
+                          extra: tuple[npt.NDArray[np.float64], ...] = ()
+                          ) -> tuple[EvaluationInputs, list[npt.NDArray[np.float64]]]:
+        """An evaluation's first half: checks, lists, halo, density, EOS; collective.
+
+        ``extra`` owned columns travel to the halo with the EOS results; their local
+        (owned + halo) forms are returned with the inputs.
+        """
         n = self.size_local
         nb = self.nbr
         x = np.ascontiguousarray(y[:, :3])
@@ -348,33 +351,29 @@ class ParticleModel:
             self.gradient_density_count = terms.count
         else:
             rho_o = rho_ref[:n] + rho_contact[:n]
-        s = self.cv * np.log(np.maximum(y[:, 6], _X_MIN))
+        s = self.cv * np.log(np.maximum(y[:, 6], X_MIN))
         u, p, theta, c = (np.empty(n) for _ in range(4))
         eos_arrays(self.particles.material, rho_o, s, self.eos_params, self.eos_tables,
                    self.eos_grids, u, p, theta, c)
         a = m * p / rho_o**2
-        level_l = None
-        extra = () if self.bins_level is None else (self.bins_level.astype(np.float64),)
         g_l = q_l = spring_l = None
         if self.stencil is not None:
             # The bond terms' factors a_ref, q_i, G_i and the fade's spring (0 where the
             # stencil term does not count), to the halo with a, c and theta.
-            a_l, c_l, th_l, a_ref_l, q_l, g_l, spring_l, *lev = nb.local_columns(
+            a_l, c_l, th_l, a_ref_l, q_l, g_l, spring_l, *extra_l = nb.local_columns(
                 (a, c, theta, *terms.factors(a), *extra))
         else:
-            a_l, c_l, th_l, *lev = nb.local_columns((a, c, theta, *extra))
+            a_l, c_l, th_l, *extra_l = nb.local_columns((a, c, theta, *extra))
             a_ref_l = a_l
-        if lev:
-            level_l = lev[0].astype(np.int64)
         self.fields = Fields(rho_o, p, theta, c, u)
-        return _Inputs(x=x, v=v, vmax2=vmax2, xl=xl, vl=vl, mass_l=mass_l, rho0_l=rho0_l,
+        return EvaluationInputs(x=x, v=v, vmax2=vmax2, xl=xl, vl=vl, mass_l=mass_l, rho0_l=rho0_l,
                        h_l=h_l, nhat_l=nhat_l, cv_l=cv_l, a_l=a_l, a_ref_l=a_ref_l, c_l=c_l,
                        th_l=th_l, g_l=g_l, q_l=q_l, spring_l=spring_l, rho=rho_o, c=c,
-                       theta=theta, pressure=p, level_l=level_l,
+                       theta=theta, pressure=p,
                        stencil_active=None if self.stencil is None else terms.active,
-                       rebuilds=nb.rebuilds)
+                       rebuilds=nb.rebuilds), list(extra_l)
 
-    def _bounds_and_checks(self, t: float, y: npt.NDArray[np.float64], ev: _Inputs,
+    def record_bounds(self, t: float, y: npt.NDArray[np.float64], ev: EvaluationInputs,
                            force: npt.NDArray[np.float64], closing: npt.NDArray[np.float64],
                            damping: npt.NDArray[np.float64], touching: npt.NDArray[np.float64]
                            ) -> None:
@@ -402,126 +401,6 @@ class ParticleModel:
                                        "force": force})
         self._last_x = ev.x
         self.evaluations += 1
-
-    # -- right-hand side by step bins ----------------------------------------------------
-    def rates_by_level(self, t: float, y: npt.NDArray[np.float64], top: int,
-                       occupied: npt.NDArray[np.bool_] | None = None
-                       ) -> npt.NDArray[np.float64]:
-        """The rates of the terms of each step bin 0..top, (top + 1, n, 7); collective.
-
-        Row k holds the forces and entropy rates of the terms in bin k (:attr:`bins_level`):
-        particle i's pressure and stencil terms in i's bin, a pair's viscosity and
-        conduction and an element's shear and tension in the finest bin of their particles
-        (docs/step_bins.md). Their sum over all bins is :meth:`rates` (to round-off). The
-        terms of the bins above ``top`` are not computed, nor those of the bins that
-        ``occupied`` (the same on every rank) marks empty (zero rows). Density and EOS are evaluated
-        for every particle. Also tightens :attr:`bounds` (complete only for the particles
-        of bins 0..top: every pair and element of theirs is in some computed bin) and
-        keeps :attr:`viscous` for kicks that weight bin k by 2^k.
-        """
-        assert self.bins_level is not None, "no step bins set"
-        if self.viscosity_update != "rates":
-            raise ValueError("step bins need numerics.viscosity_update = 'rates'")
-        ev = self._inputs(t, y)
-        rows, closing, damping, touching = self._level_passes(y, ev, top, occupied)
-        self._bounds_and_checks(t, y, ev, rows[:, :, 3:6].sum(axis=0), closing, damping,
-                                touching)
-        self._last_inputs = (ev, y)
-        return rows
-
-    def regrouped_rates(self, top: int, occupied: npt.NDArray[np.bool_] | None = None
-                        ) -> npt.NDArray[np.float64]:
-        """The last evaluation's terms grouped by the current :attr:`bins_level`; collective.
-
-        For the first kick after the bins changed (the terms are those of the last
-        :meth:`rates_by_level`, at its state; the elements' with their current state).
-        """
-        assert self._last_inputs is not None, "no evaluation by bins yet"
-        ev, y = self._last_inputs
-        if ev.rebuilds != self.nbr.rebuilds:
-            raise RuntimeError("the pair lists changed since the evaluation to regroup")
-        assert self.bins_level is not None
-        (lev,) = self.nbr.local_columns((self.bins_level.astype(np.float64),))
-        ev.level_l = lev.astype(np.int64)
-        return self._level_passes(y, ev, top, occupied)[0]
-
-    def _level_passes(self, y: npt.NDArray[np.float64], ev: _Inputs, top: int,
-                      occupied: npt.NDArray[np.bool_] | None
-                      ) -> tuple[npt.NDArray[np.float64], ...]:
-        """The per-bin force passes, rows (top + 1, n, 7), and the step-bound sums."""
-        n, nb, d = self.size_local, self.nbr, self.dissipation
-        nl = ev.xl.shape[0]
-        assert ev.level_l is not None
-        closing, damping, touching = (np.zeros(nl) for _ in range(3))
-        visc_coef = np.zeros(nb.pi.shape[0])
-        rows = np.empty((top + 1, n, BLOCK))
-        theta_s = np.empty(n)
-        weighted_diss = np.zeros(n)
-        element_forces = (self.elements.forces_by_level(ev.x, top, occupied)
-                          if self.elements is not None else [])
-        for k in range(top + 1):
-            if occupied is not None and not occupied[k]:
-                rows[k] = 0.0
-                continue
-            force = zeros((nl, 3))
-            diss, heat = np.zeros(nl), np.zeros(nl)
-            kernels.pair_forces(nb.pi, nb.pj, nb.r0, ev.xl, ev.vl, ev.rho0_l, ev.h_l,
-                                ev.nhat_l, KERNEL_BETA, ev.a_l, ev.a_ref_l, ev.mass_l, ev.c_l,
-                                ev.th_l, ev.cv_l, d.linear, d.quadratic, d.conduction,
-                                nb.kernel_reach, force, diss, heat, closing,
-                                np.zeros(nl), visc_coef, touching,
-                                stiffening=self.contact_stiffening, level=ev.level_l,
-                                pass_level=k)
-            if self.stencil is not None:
-                assert ev.g_l is not None and ev.q_l is not None and ev.spring_l is not None
-                deformation.bond_forces(self._bonds, ev.xl, nb.x0, ev.g_l, ev.q_l, ev.spring_l,
-                                        force, level=ev.level_l, pass_level=k)
-            if element_forces:
-                force[:n] += element_forces[k]
-            state.pack_rates(ev.v, force, diss, heat, self.particles.mass, self.cv, ev.theta,
-                             y, _X_MIN, rows[k], theta_s)
-            weighted_diss += np.ldexp(1.0, k) * diss[:n]
-        self.element_force_levels = element_forces
-        # The viscous rates, pair by pair in list order: the same sums whatever the bins.
-        kernels.pair_damping(nb.pi, nb.pj, visc_coef, ev.mass_l, damping)
-        # A kick weights bin k by 2^k: so do the record's coefficients and heating.
-        pair_level = np.minimum(ev.level_l[nb.pi], ev.level_l[nb.pj])
-        self.viscous = ViscousRecord(visc_coef * np.ldexp(1.0, pair_level), ev.vl,
-                                     weighted_diss, theta_s, damping[:n])
-        return rows, closing, damping, touching
-
-    def after_step_by_level(self, y: npt.NDArray[np.float64], top: int, finest: float,
-                            t: float, rows: npt.NDArray[np.float64],
-                            occupied: npt.NDArray[np.bool_] | None = None, *,
-                            step_level: int = 0) -> npt.NDArray[np.float64] | None:
-        """The element updates of bins 0..top at the end of their steps; the new state or None.
-
-        As :meth:`after_step`, for the elements of bins k <= top only, each for its own
-        step 2^k ``finest`` [us]. The fixed-steps law counts steps of bin ``step_level``
-        (the step the bounds asked for): an update of bin k stands for 2^(k - step_level)
-        of them. The rows of those bins (:meth:`rates_by_level`) get the change in their
-        element forces. Collective.
-        """
-        if self.elements is None:
-            return None
-        assert self.fields is not None
-        el = self.elements
-        released = el.inelastic_update(
-            np.ascontiguousarray(y[:, :3]), self.fields.temperature,
-            np.ldexp(finest, el.level),
-            v=(y[:, 3:6] / self.particles.mass[:, None] if el.rate_dependent else None),
-            due=el.level <= top, step_weight=np.ldexp(1.0, el.level - step_level), by_level=top,
-            occupied=occupied)
-        bad = self.comm.allreduce(el.first_non_finite(), op=MPI.MAX)
-        if bad:
-            raise NumericalBlowUp(f"non-finite {bad} at t = {t:.6g} us")
-        new = el.updated_forces_by_level
-        for k in range(top + 1):
-            state.add_force_change(rows[k], new[k], self.element_force_levels[k])
-        self.element_force_levels = new
-        out = y.copy()
-        out[:, 6] *= 1.0 + released / (self.particles.mass * self.cv * self.fields.temperature)
-        return out
 
     def _particle_bounds(self, inputs: tuple[npt.NDArray[np.float64], ...],
                          wave: npt.NDArray[np.float64], rate: npt.NDArray[np.float64]) -> None:
@@ -558,12 +437,6 @@ class ParticleModel:
             # evaluations of its terms).
             travel = np.where(speed > 0.0, 0.5 * self.nbr.skin / speed, np.inf)
         return np.minimum(policy.particle_steps(wave, rate), travel)
-
-    @property
-    def last_positions_local(self) -> npt.NDArray[np.float64]:
-        """Owned and halo positions [cm] of the last evaluation by bins (its pair lists)."""
-        assert self._last_inputs is not None, "no evaluation by bins yet"
-        return self._last_inputs[0].xl
 
     def viscous_relaxation(self, y: npt.NDArray[np.float64], duration: float
                            ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:

@@ -41,7 +41,7 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
-from hybrid_fx.model import ParticleModel
+from hybrid_fx.binned_rates import BinnedRates
 from hybrid_fx.particles import state
 from hybrid_fx.step_bins import assign_bins
 from hybrid_fx.step_bounds import StepBounds, StepPolicy
@@ -117,16 +117,16 @@ class BinnedKickDriftKick:
     kicks weight bin k by 2^k per finest step (:attr:`finest`).
 
     Args:
-        model: The right-hand side (its :meth:`ParticleModel.rates_by_level`).
+        terms: The right-hand side by bin.
         after_kick: As :class:`hybrid_fx.solvers.verlet.KickDriftKick`'s: makes a kick's
             viscous heating exact, given its midpoint velocities.
     """
 
-    def __init__(self, model: ParticleModel, *,
+    def __init__(self, terms: BinnedRates, *,
                  after_kick: Callable[[npt.NDArray[np.float64], npt.NDArray[np.float64],
                                        float], None]):
-        self.model = model
-        self.mass = np.ascontiguousarray(model.particles.mass)
+        self.terms = terms
+        self.mass = np.ascontiguousarray(terms.model.particles.mass)
         self.after_kick = after_kick
         #: rows[k]: bin k's rates at its last evaluation (bins + 1, n, 7).
         self.rows: npt.NDArray[np.float64] | None = None
@@ -167,7 +167,7 @@ class BinnedKickDriftKick:
         pred = self._pred.getArray().reshape(-1, 7)
         state.drift_and_predict_by(y, weighted_sum(self.rows, closing, occ), dt, half,
                                    self.mass, pred)
-        self.rows[: closing + 1] = self.model.rates_by_level(t + dt, pred, closing, occ)
+        self.rows[: closing + 1] = self.terms.rates_by_level(t + dt, pred, closing, occ)
         self.evaluated = pred.copy()
         self._kick(y, weighted_sum(self.rows, closing, occ), half)
         self.position += self.stride
@@ -185,17 +185,18 @@ class BinnedCycle:
 
     Args:
         comm: The model's communicator.
-        model: The right-hand side.
+        terms: The right-hand side by bin.
         policy: How bounds become steps (the global scheme's).
         max_level: The largest bin above the finest step a plan asks for [-] (>= 1).
     """
 
-    def __init__(self, comm: MPI.Comm, model: ParticleModel, policy: StepPolicy, *,
+    def __init__(self, comm: MPI.Comm, terms: BinnedRates, policy: StepPolicy, *,
                  max_level: int):
         if max_level < 1:
             raise ValueError(f"max_level must be >= 1, given {max_level}")
         self.comm = comm
-        self.model = model
+        self.terms = terms
+        self.model = terms.model
         self.policy = policy
         self.max_level = max_level
         #: The bound inputs of the last sync evaluation, from which the next cycle's bins
@@ -217,9 +218,8 @@ class BinnedCycle:
 
     def start(self, t: float, y: npt.NDArray[np.float64]) -> None:
         """Evaluate at a sync state (a run's start, a restart) for the first plan; collective."""
-        model = self.model
-        model.bins_level = np.zeros(model.size_local, dtype=np.int64)
-        model.rates_by_level(t, y, 0)
+        self.terms.level = np.zeros(self.model.size_local, dtype=np.int64)
+        self.terms.rates_by_level(t, y, 0)
         self.keep_sync_inputs()
 
     def keep_sync_inputs(self) -> None:
@@ -281,7 +281,7 @@ class BinnedCycle:
                  ) -> npt.NDArray[np.int64]:
         """Bins rising one per LIMITER_HOPS hops within the kernel reach; only ``free`` move."""
         nb = self.model.nbr
-        xl = self.model.last_positions_local
+        xl = self.terms.last_positions_local
         d = xl[nb.pi] - xl[nb.pj]
         near = np.einsum("ij,ij->i", d, d) < nb.kernel_reach**2
         pi, pj = nb.pi[near], nb.pj[near]

@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
+from hybrid_fx.binned_rates import BinnedRates
 from hybrid_fx.model import BLOCK, NumericalBlowUp, ParticleModel
 from hybrid_fx.solvers import binned_verlet, verlet
 from hybrid_fx.step_bounds import StepBounds, StepPolicy
@@ -76,11 +77,14 @@ class Integrator:
             after_kick=None if kick_viscosity else self._exact_heating,
             relax=self._viscous_relaxation if kick_viscosity else None)
         self._binned: binned_verlet.BinnedKickDriftKick | None = None
+        #: The model's terms by step bin, or None (one global step).
+        self.terms: BinnedRates | None = None
         if step_bins > 0:
             if scheme != "kdk" or kick_viscosity:
                 raise ValueError("step bins need numerics.scheme = 'kdk' and "
                                  "numerics.viscosity_update = 'rates'")
-            self._binned = binned_verlet.BinnedKickDriftKick(model,
+            self.terms = BinnedRates(model)
+            self._binned = binned_verlet.BinnedKickDriftKick(self.terms,
                                                              after_kick=self._exact_heating)
         if scheme == "kdk":
             ts.setType(PETSc.TS.Type.PYTHON)
@@ -123,7 +127,8 @@ class Integrator:
         self.policy = StepPolicy(cfl=cfl, rate_interval=interval,
                                  viscous_safety=viscous_safety)
         #: The step bins' cycles, or None (one global step).
-        self.bins = (binned_verlet.BinnedCycle(comm, model, self.policy, max_level=step_bins)
+        self.bins = (binned_verlet.BinnedCycle(comm, self.terms, self.policy,
+                                               max_level=step_bins)
                      if self._binned is not None else None)
         #: How many steps each bound set ("wave", "rate", "travel", or "landing" for a step
         #: shortened to land on an output time).
@@ -275,28 +280,27 @@ class Integrator:
             plan, level = bins.plan(model.take_step_bounds(), max_dt, max_steps)
         except ValueError as err:
             raise NumericalBlowUp(f"{err} at t = {self.time:.6g} us") from None
-        same = (ctx.rows is not None and model.bins_level is not None
-                and ctx.rows.shape[0] == plan.largest + 1
-                and np.array_equal(level, model.bins_level))
+        terms = self.terms
+        assert terms is not None
+        same = (ctx.rows is not None and ctx.rows.shape[0] == plan.largest + 1
+                and np.array_equal(level, terms.level))
         ctx.position, ctx.largest, ctx.finest = 0, plan.largest, plan.finest
         if not self.comm.allreduce(int(same), op=MPI.MIN):
             # New bins: the sync evaluation's terms regrouped for the cycle's first kick.
             self._set_levels(level, plan.largest)
-            ctx.rows = model.regrouped_rates(plan.largest, ctx.occupied)
+            ctx.rows = terms.regrouped_rates(plan.largest, ctx.occupied)
         bins.cycles += 1
         start = self.time
         while ctx.position < plan.positions:
-            level = model.bins_level
-            assert level is not None
+            level = terms.level
             self.bound_counts[plan.bound] += 1
             self.ts.setTimeStep(ctx.stride * plan.finest)
             self._ts_step()
             top = binned_verlet.boundary_top(ctx.position, plan.largest)
             active = level <= top
             bins.updates += int(np.count_nonzero(active))
-            updated = model.after_step_by_level(self.state(), top, plan.finest, self.time,
-                                                ctx.rows, ctx.occupied,
-                                                step_level=binned_verlet.HEADROOM)
+            updated = terms.after_step(self.state(), top, plan.finest, self.time, ctx.rows,
+                                       ctx.occupied, step_level=binned_verlet.HEADROOM)
             if updated is not None:
                 self.x.getArray()[:] = updated.ravel()
             if ctx.position < plan.positions:
@@ -304,7 +308,7 @@ class Integrator:
                 finer = bins.refine(level, active, plan.finest)
                 if finer is not None:
                     self._set_levels(finer, plan.largest)
-                    ctx.rows[: top + 1] = model.regrouped_rates(top, ctx.occupied)
+                    ctx.rows[: top + 1] = terms.regrouped_rates(top, ctx.occupied)
             self.ts.monitor(self.steps, self.time, self.x)
         bins.keep_sync_inputs()
         return self.time - start
@@ -312,8 +316,8 @@ class Integrator:
     def _set_levels(self, level: npt.NDArray[np.int64], largest: int) -> None:
         """Put the particles (and elements) in these bins; collective."""
         ctx, model, bins = self._binned, self.model, self.bins
-        assert ctx is not None and bins is not None
-        model.bins_level = level
+        assert ctx is not None and bins is not None and self.terms is not None
+        self.terms.level = level
         if model.elements is not None:
             model.elements.set_levels(level)
         ctx.occupied = binned_verlet.occupancy(self.comm, level, largest)

@@ -122,7 +122,7 @@ def test_the_limiter_reaches_its_fixed_point_on_any_number_of_ranks(monkeypatch,
     assert MPI.COMM_WORLD.allreduce(int(np.count_nonzero(k != k0))) > 0
     # the fixed point, scaled: s_i = min(hops k0_i, min_j s_j + 1) for free i
     nb = model.nbr
-    xl = model.last_positions_local
+    xl = bins.terms.last_positions_local
     d = xl[nb.pi] - xl[nb.pj]
     near = np.einsum("ij,ij->i", d, d) < nb.kernel_reach**2
     pi, pj = nb.pi[near], nb.pj[near]

@@ -3,6 +3,7 @@
 import numpy as np
 from mpi4py import MPI
 
+from hybrid_fx.binned_rates import BinnedRates
 from hybrid_fx.scene import parse_scene
 from hybrid_fx.solvers.run import set_up
 from tests.conftest import plate_scene
@@ -40,8 +41,9 @@ def test_the_bins_terms_add_up_to_the_rates_and_each_bin_conserves_momentum():
     sim, y = colliding_blocks()
     model = sim.model
     whole = model.rates(0.0, y)
-    model.bins_level = bins_by_key(model.particles, seed=3, top=2)
-    rows = model.rates_by_level(0.0, y, top=2)
+    terms = BinnedRates(model)
+    terms.level = bins_by_key(model.particles, seed=3, top=2)
+    rows = terms.rates_by_level(0.0, y, top=2)
     scale = comm.allreduce(float(np.abs(whole[:, 3:6]).max()), op=MPI.MAX)
     assert scale > 0
     # every kind of term is at work: contact pairs, viscosity, conduction, elements
@@ -66,13 +68,13 @@ def test_one_bin_gives_the_rates_bit_for_bit_and_bins_above_top_are_left_out():
     sim, y = colliding_blocks()
     model = sim.model
     whole = model.rates(0.0, y)
-    model.bins_level = np.zeros(model.size_local, dtype=np.int64)
-    rows = model.rates_by_level(0.0, y, top=0)
+    terms = BinnedRates(model)
+    rows = terms.rates_by_level(0.0, y, top=0)
     assert rows.shape[0] == 1
     np.testing.assert_array_equal(rows[0, :, 3:], whole[:, 3:])
-    model.bins_level = bins_by_key(model.particles, seed=5, top=1)
-    both = model.rates_by_level(0.0, y, top=1)
-    low = model.rates_by_level(0.0, y, top=0)
+    terms.level = bins_by_key(model.particles, seed=5, top=1)
+    both = terms.rates_by_level(0.0, y, top=1)
+    low = terms.rates_by_level(0.0, y, top=0)
     np.testing.assert_array_equal(low[0], both[0])
 
 
@@ -81,9 +83,10 @@ def test_regrouped_rates_are_the_last_evaluation_in_the_new_bins():
     # regrouped, Then the rows are those of a fresh evaluation in the new bins, exactly.
     sim, y = colliding_blocks()
     model = sim.model
-    model.bins_level = bins_by_key(model.particles, seed=1, top=2)
-    model.rates_by_level(0.0, y, top=2)
-    model.bins_level = bins_by_key(model.particles, seed=2, top=2)
-    again = model.regrouped_rates(top=2)
-    fresh = model.rates_by_level(0.0, y, top=2)
+    terms = BinnedRates(model)
+    terms.level = bins_by_key(model.particles, seed=1, top=2)
+    terms.rates_by_level(0.0, y, top=2)
+    terms.level = bins_by_key(model.particles, seed=2, top=2)
+    again = terms.regrouped_rates(top=2)
+    fresh = terms.rates_by_level(0.0, y, top=2)
     np.testing.assert_array_equal(again[:, :, 3:], fresh[:, :, 3:])
