@@ -64,7 +64,9 @@ class BinnedRates:
         ev, (lev,) = model.evaluation_inputs(t, y, (self.level.astype(np.float64),))
         level_l = lev.astype(np.int64)
         rows, closing, damping, touching = self._passes(y, ev, level_l, top, occupied)
-        model.record_bounds(t, y, ev, rows[:, :, 3:6].sum(axis=0), closing, damping, touching)
+        model.record_bounds(ev, closing, damping, touching)
+        if not model.first_bad_field:  # (the rows' sum only while it can be needed)
+            model.note_fields(t, y, ev, rows[:, :, 3:6].sum(axis=0))
         self._last = (ev, level_l, y)
         return rows
 
@@ -100,6 +102,7 @@ class BinnedRates:
         n, nb, d = model.size_local, model.nbr, model.dissipation
         nl = ev.xl.shape[0]
         closing, damping, touching = (np.zeros(nl) for _ in range(3))
+        in_pass = np.zeros(nl)  # the kernel's damping, split over passes: summed below instead
         visc_coef = np.zeros(nb.pi.shape[0])
         rows = np.empty((top + 1, n, BLOCK))
         theta_s = np.empty(n)
@@ -116,7 +119,7 @@ class BinnedRates:
                                 ev.nhat_l, KERNEL_BETA, ev.a_l, ev.a_ref_l, ev.mass_l, ev.c_l,
                                 ev.th_l, ev.cv_l, d.linear, d.quadratic, d.conduction,
                                 nb.kernel_reach, force, diss, heat, closing,
-                                np.zeros(nl), visc_coef, touching,
+                                in_pass, visc_coef, touching,
                                 stiffening=model.contact_stiffening, level=level_l,
                                 pass_level=k)
             if model.stencil is not None:

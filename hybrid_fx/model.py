@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -98,6 +99,21 @@ class EvaluationInputs:
     pressure: npt.NDArray[np.float64]
     stencil_active: npt.NDArray[np.bool_] | None
     rebuilds: int
+
+
+class BoundInputs(NamedTuple):
+    """What an evaluation's per-particle step bounds are made of (owned rows)."""
+
+    closing: npt.NDArray[np.float64]
+    damping: npt.NDArray[np.float64]
+    touching: npt.NDArray[np.float64]
+    rho: npt.NDArray[np.float64]
+    c: npt.NDArray[np.float64]
+    velocity: npt.NDArray[np.float64]
+
+    def copy(self) -> BoundInputs:
+        """The same, every array copied (kept past the next evaluation)."""
+        return BoundInputs(*(a.copy() for a in self))
 
 
 class ParticleModel:
@@ -308,7 +324,8 @@ class ParticleModel:
         if self.elements is not None:
             self.element_force = self.elements.forces(ev.x)
             force[:n] += self.element_force
-        self.record_bounds(t, y, ev, force[:n], closing, damping, touching)
+        self.record_bounds(ev, closing, damping, touching)
+        self.note_fields(t, y, ev, force[:n])
         if out is None:
             out = np.empty_like(y)
         theta_s = np.empty(n)
@@ -373,37 +390,42 @@ class ParticleModel:
                        stencil_active=None if self.stencil is None else terms.active,
                        rebuilds=nb.rebuilds), list(extra_l)
 
-    def record_bounds(self, t: float, y: npt.NDArray[np.float64], ev: EvaluationInputs,
-                           force: npt.NDArray[np.float64], closing: npt.NDArray[np.float64],
-                           damping: npt.NDArray[np.float64], touching: npt.NDArray[np.float64]
-                           ) -> None:
-        """An evaluation's step bounds, per particle and global, and its field checks; local."""
+    def record_bounds(self, ev: EvaluationInputs, closing: npt.NDArray[np.float64],
+                      damping: npt.NDArray[np.float64], touching: npt.NDArray[np.float64]
+                      ) -> None:
+        """An evaluation's step bounds, per particle and global; local."""
         n, nb = self.size_local, self.nbr
         c, rho_o = ev.c, ev.rho
         if ev.stencil_active is not None:
             # The stencil term can carry force with every bond stretched (a lateral
             # stretch), whether or not a pair is compressed.
             touching[:n] = np.maximum(touching[:n], ev.stencil_active)
-        #: What the per-particle bounds were made of (owned rows): closing, damping,
-        #: touching, density, sound speed.
-        self.bound_inputs = (closing[:n], damping[:n], touching[:n], rho_o, c,
-                             np.sqrt(np.einsum("ij,ij->i", ev.v, ev.v)))
+        #: What the last evaluation's per-particle bounds were made of.
+        self.bound_inputs = BoundInputs(closing[:n], damping[:n], touching[:n], rho_o, c, ev.v)
         wave, rate = self.particle_wave, self.particle_rate
         self._particle_bounds(self.bound_inputs, wave, rate)
         vmax2 = ev.vmax2
         travel = 0.5 * nb.skin / np.sqrt(vmax2) if vmax2 > 0.0 else np.inf
         self.bounds.tighten(wave=float(wave.min(initial=np.inf)),
                             rate=float(rate.min(initial=np.inf)), travel=travel)
-        if not self.first_bad_field:
-            self.first_bad_field = diagnostics.first_bad_field(
-                t, y, self.particles, {"density": rho_o, "pressure": ev.pressure,
-                                       "temperature": ev.theta, "sound speed": c,
-                                       "force": force})
         self._last_x = ev.x
         self.evaluations += 1
 
-    def _particle_bounds(self, inputs: tuple[npt.NDArray[np.float64], ...],
-                         wave: npt.NDArray[np.float64], rate: npt.NDArray[np.float64]) -> None:
+    def note_fields(self, t: float, y: npt.NDArray[np.float64], ev: EvaluationInputs,
+                    force: npt.NDArray[np.float64]) -> None:
+        """Keep the first non-finite derived field for the blow-up diagnosis; local.
+
+        Only until one is found (:attr:`first_bad_field`): callers whose ``force`` costs
+        something to assemble may skip the call once it is set.
+        """
+        if not self.first_bad_field:
+            self.first_bad_field = diagnostics.first_bad_field(
+                t, y, self.particles, {"density": ev.rho, "pressure": ev.pressure,
+                                       "temperature": ev.theta, "sound speed": ev.c,
+                                       "force": force})
+
+    def _particle_bounds(self, inputs: BoundInputs, wave: npt.NDArray[np.float64],
+                         rate: npt.NDArray[np.float64]) -> None:
         """Each owned particle's wave and rate bounds [us] from :attr:`bound_inputs`; local."""
         closing, damping, touching, rho, c, _ = inputs
         # Elements add the shear wave speed: c^2 + 4/3 mu / rho0.
@@ -421,8 +443,7 @@ class ParticleModel:
         kernels.particle_step_bounds(self.particles.h, self.particles.rho0, rho, c_wave,
                                      closing, damping, touching, wave, rate)
 
-    def own_steps(self, policy: StepPolicy, inputs: tuple[npt.NDArray[np.float64], ...]
-                  ) -> npt.NDArray[np.float64]:
+    def own_steps(self, policy: StepPolicy, inputs: BoundInputs) -> npt.NDArray[np.float64]:
         """Each owned particle's own step [us] from kept :attr:`bound_inputs`; local.
 
         The elements' shear term is the current element state's (a bin plan after the
@@ -430,7 +451,7 @@ class ParticleModel:
         """
         wave, rate = np.empty(self.size_local), np.empty(self.size_local)
         self._particle_bounds(inputs, wave, rate)
-        speed = inputs[5]
+        speed = np.sqrt(np.einsum("ij,ij->i", inputs.velocity, inputs.velocity))
         with np.errstate(divide="ignore"):
             # The skin travel bound, per particle: no particle moves more than half the
             # skin within its own step (its bin's step is what it moves between the

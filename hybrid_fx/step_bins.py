@@ -52,8 +52,8 @@ def limit_bins(pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
     """The largest bins at or below ``bins`` with every pair (pi, pj) at most one apart; local.
 
     That is k_i = min over particles j of (bins_j + the pair graph's hop count from i to j):
-    each sweep lowers a bin to one above its finest neighbour's, and sweeps stop when
-    nothing changes (at most the largest bin's number of sweeps plus one).
+    :func:`limit_sweep` until nothing changes (at most the largest bin's number of sweeps
+    plus two).
 
     Args:
         pi: First particle of each pair (local index).
@@ -61,13 +61,35 @@ def limit_bins(pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
         bins: Each local particle's bin before limiting.
     """
     k = np.array(bins, dtype=np.int64)
-    for _ in range(int(k.max(initial=0)) + 1):
-        before = k.copy()
-        np.minimum.at(k, pi, k[pj] + 1)
-        np.minimum.at(k, pj, k[pi] + 1)
-        if np.array_equal(k, before):
+    free = np.ones(k.size, dtype=bool)
+    for _ in range(int(k.max(initial=0)) + 2):
+        new = limit_sweep(pi, pj, k, k, free)
+        if np.array_equal(new, k):
             break
+        k = new
     return k
+
+
+def limit_sweep(pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
+                local_bins: npt.NDArray[np.int64], owned_bins: npt.NDArray[np.int64],
+                free: npt.NDArray[np.bool_]) -> npt.NDArray[np.int64]:
+    """One Jacobi sweep of the limiter: the owned particles' new bins; local.
+
+    Each free owned particle's bin is lowered to one above its finest neighbour's, every
+    neighbour's taken from before the sweep (so a bin lowered within it is not passed on,
+    and the result does not depend on how the particles are split over ranks).
+
+    Args:
+        pi: First particle of each pair (local index).
+        pj: Second particle of each pair (local index).
+        local_bins: The bins of the owned particles, then of the halo (from their owners).
+        owned_bins: The owned particles' bins (the first rows of ``local_bins``).
+        free: Which owned particles may change bin.
+    """
+    cand = local_bins.copy()
+    np.minimum.at(cand, pi, local_bins[pj] + 1)
+    np.minimum.at(cand, pj, local_bins[pi] + 1)
+    return np.where(free, cand[: owned_bins.size], owned_bins)
 
 
 def update_fraction(bins: npt.NDArray[np.int64]) -> float:

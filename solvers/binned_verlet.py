@@ -42,8 +42,9 @@ import numpy.typing as npt
 from mpi4py import MPI
 
 from hybrid_fx.binned_rates import BinnedRates
+from hybrid_fx.model import BoundInputs
 from hybrid_fx.particles import state
-from hybrid_fx.step_bins import assign_bins
+from hybrid_fx.step_bins import assign_bins, limit_sweep
 from hybrid_fx.step_bounds import StepBounds, StepPolicy
 
 #: Bins left below the finest step a cycle's plan asks for, for particles whose bounds
@@ -165,7 +166,7 @@ class BinnedKickDriftKick:
                    half)
         closing = boundary_top(self.position + self.stride, self.largest)
         pred = self._pred.getArray().reshape(-1, 7)
-        state.drift_and_predict_by(y, weighted_sum(self.rows, closing, occ), dt, half,
+        state.drift_and_predict(y, weighted_sum(self.rows, closing, occ), dt, half,
                                    self.mass, pred)
         self.rows[: closing + 1] = self.terms.rates_by_level(t + dt, pred, closing, occ)
         self.evaluated = pred.copy()
@@ -201,7 +202,7 @@ class BinnedCycle:
         self.max_level = max_level
         #: The bound inputs of the last sync evaluation, from which the next cycle's bins
         #: are chosen (None: evaluate first).
-        self.sync_inputs: tuple[npt.NDArray[np.float64], ...] | None = None
+        self.sync_inputs: BoundInputs | None = None
         self.cycles = 0
         #: Particle updates (this rank's particles at a boundary, summed over steps).
         self.updates = 0
@@ -209,7 +210,7 @@ class BinnedCycle:
         self.refined = 0
         #: Owned particle-steps whose own bound, at a boundary, was shorter than the
         #: finest step the cycle allows (the headroom spent).
-        self.overruns = 0
+        self.headroom_spent = 0
         #: Steps at which some particle was sent to a finer bin (a second force pass).
         self.regroups = 0
         self.largest_used = 0
@@ -224,7 +225,7 @@ class BinnedCycle:
 
     def keep_sync_inputs(self) -> None:
         """Keep the last evaluation's bound inputs for the next plan (a frame may evaluate)."""
-        self.sync_inputs = tuple(a.copy() for a in self.model.bound_inputs)
+        self.sync_inputs = self.model.bound_inputs.copy()
 
     def plan(self, bounds: StepBounds, max_dt: float, max_steps: int | None
              ) -> tuple[CyclePlan, npt.NDArray[np.int64]]:
@@ -267,7 +268,7 @@ class BinnedCycle:
             return None
         with np.errstate(divide="ignore"):
             fits = np.floor(np.log2(np.maximum(own[short], 0.0) / finest)).astype(np.int64)
-        self.overruns += int(np.count_nonzero(fits < 0))
+        self.headroom_spent += int(np.count_nonzero(fits < 0))
         ask[short] = np.clip(fits, 0, level[short])
         new = self._limited(ask, active)
         changed = int(np.count_nonzero(new != level))
@@ -285,19 +286,11 @@ class BinnedCycle:
         d = xl[nb.pi] - xl[nb.pj]
         near = np.einsum("ij,ij->i", d, d) < nb.kernel_reach**2
         pi, pj = nb.pi[near], nb.pj[near]
-        n = k.size
         hops = LIMITER_HOPS
         k = k * hops  # (on a scale of 1/hops bin: one bin per `hops` neighbour hops)
         for _ in range(int(self.comm.allreduce(int(k.max(initial=0)), op=MPI.MAX)) + 2):
-            # A Jacobi sweep (every bin from the last sweep's, halo included): one hop per
-            # sweep on any number of ranks, and a fixed particle never passes on a bin
-            # lowered within the sweep.
             (as_float,) = nb.local_columns((k.astype(np.float64),))
-            kl = as_float.astype(np.int64)
-            cand = kl.copy()
-            np.minimum.at(cand, pi, kl[pj] + 1)
-            np.minimum.at(cand, pj, kl[pi] + 1)
-            new = np.where(free, cand[:n], k)
+            new = limit_sweep(pi, pj, as_float.astype(np.int64), k, free)
             done = np.array_equal(new, k)
             k = new
             if self.comm.allreduce(int(done), op=MPI.MIN):

@@ -208,7 +208,8 @@ class Integrator:
         self.ts.setTime(time)
         self.ts.setStepNumber(steps)
         self._kdk.rates = self._kdk.evaluated = None
-        if self.bins is not None and self._binned is not None:
+        if self._binned is not None:
+            assert self.bins is not None
             # A checkpoint is at a sync point: the bins are planned again from there.
             self._binned.rows = None
             self.bins.first_step = steps
@@ -247,8 +248,6 @@ class Integrator:
         """
         if self.bins is not None:
             return self._cycle(max_dt, max_steps)
-        from petsc4py import PETSc
-
         dt, bound = self.policy.step(self._bounds())
         if not np.isfinite(dt) or dt <= 0.0:
             raise NumericalBlowUp(f"no finite stable time step at t = {self.time:.6g} us")
@@ -256,13 +255,7 @@ class Integrator:
             dt, bound = max_dt, "landing"
         self.bound_counts[bound] += 1
         self.ts.setTimeStep(dt)
-        try:
-            self.ts.step()
-        except PETSc.Error:
-            err, self._error = self._error, None
-            if err is not None:
-                raise err from None
-            raise
+        self._ts_step()
         updated = self.model.after_step(self.state(), dt, self.time, rates=self.kept_rates)
         if updated is not None:
             self.x.getArray()[:] = updated.ravel()

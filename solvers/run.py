@@ -183,6 +183,24 @@ def _check_energy(sim: Simulation, start: dict[str, Any], alarm: float) -> None:
             f"{alarm:g}; {sim.model.extremes(y)}")
 
 
+def every_steps(period: int, steps: int, *, at_start: bool) -> Callable[[int], bool]:
+    """A test, true once each time the step count reaches a new multiple of ``period``.
+
+    A step by bins is a cycle of several finest steps, so the count may pass a multiple
+    without landing on it. ``at_start``: the count it starts from (``steps``) counts when
+    it is a multiple.
+    """
+    last = [steps // period - (1 if at_start and steps % period == 0 else 0)]
+
+    def due(now: int) -> bool:
+        if now // period > last[0]:
+            last[0] = now // period
+            return True
+        return False
+
+    return due
+
+
 def energy_watch(sim: Simulation, start_total: float | None = None
                  ) -> Callable[[float], None]:
     """The energy alarm, as an ``on_step`` of ``Integrator.run_until``; collective.
@@ -199,12 +217,10 @@ def energy_watch(sim: Simulation, start_total: float | None = None
         integ.evaluate()
         start_total = sum(sim.model.energies(integ.state()))
     start = {"total": start_total}
-    checked = [integ.steps // ALARM_STEPS]
+    due = every_steps(ALARM_STEPS, integ.steps, at_start=False)
 
     def on_step(_dt: float) -> None:
-        # Once per ALARM_STEPS steps: a step by bins is a cycle of several finest steps.
-        if alarm > 0 and integ.steps // ALARM_STEPS > checked[0]:
-            checked[0] = integ.steps // ALARM_STEPS
+        if alarm > 0 and due(integ.steps):
             _check_energy(sim, start, alarm)
 
     return on_step
@@ -292,16 +308,13 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     status, diagnosis = "completed", None
     watch = energy_watch(sim, start["total"])
     interrupt = _Interrupt()
-    asked = integ.steps // INTERRUPT_STEPS
+    ask = every_steps(INTERRUPT_STEPS, integ.steps, at_start=True)
     try:
         while integ.time < scene.end_time * (1 - 1e-12):
             if max_steps is not None and integ.steps >= max_steps:
                 status = "step limit"
                 break
-            # Every INTERRUPT_STEPS steps (a step by bins is a cycle of several).
-            ask = integ.steps == 0 or integ.steps // INTERRUPT_STEPS > asked
-            asked = max(asked, integ.steps // INTERRUPT_STEPS)
-            if ask and interrupt.agreed(comm):
+            if ask(integ.steps) and interrupt.agreed(comm):
                 status = "interrupted"
                 log.warning("run interrupted at t = %.6g us: writing the last frame and the "
                             "summary", integ.time)
@@ -488,7 +501,7 @@ def _bins_summary(sim: Simulation, n_global: int) -> dict[str, Any] | None:
             "update_fraction": updates / global_updates if global_updates else 1.0,
             "refined_particle_steps": comm.allreduce(bins.refined, op=MPI.SUM),
             "regroups": bins.regroups,
-            "headroom_spent_particle_steps": comm.allreduce(bins.overruns, op=MPI.SUM)}
+            "headroom_spent_particle_steps": comm.allreduce(bins.headroom_spent, op=MPI.SUM)}
 
 
 def body_records(scene: Scene) -> list[dict[str, Any]]:

@@ -114,7 +114,7 @@ class KickDriftKick:
         self._kick(y, r, half)
         assert self._pred is not None
         pred = self._pred.getArray().reshape(-1, self.block)
-        state.drift_and_predict(y, r, dt, self.mass, pred)
+        state.drift_and_predict(y, r, dt, half, self.mass, pred)
         if change is not None:
             pred[:, 3:] += change[:, 3:]
         r[:] = self._evaluate(ts, t + dt, self._pred)

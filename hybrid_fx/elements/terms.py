@@ -138,6 +138,9 @@ class ElementTerms:
         self.state = ElementState.intact(self.cells.size)
         #: Each element's step bin: the finest of its 9 particles' (:meth:`set_levels`).
         self.level = np.zeros(self.cells.size, dtype=np.int64)
+        #: The new forces of the updated elements of each bin, after an inelastic update
+        #: asked for them (``by_level``), (n, 3) each.
+        self.updated_forces_by_level: list[npt.NDArray[np.float64]] = []
         self.num_built = int(self.cells.size)
         #: Largest element tensile pressure seen so far, failed elements included [Mbar].
         self.max_tension = 0.0
@@ -434,7 +437,8 @@ class ElementTerms:
                          f_shear, S, np.empty((self.size_local, 3, 3)))
         # The largest eigenvalue of S is at most its Frobenius norm sqrt(2) tau: elements
         # below the spall stress by that bound cannot pass the criterion this step.
-        near = np.flatnonzero((np.sqrt(2.0) * effective_stress(S) > p["spall_stress"]) & due_)
+        near_mask = np.sqrt(2.0) * effective_stress(S) > p["spall_stress"]
+        near = np.flatnonzero(near_mask if every else near_mask & due_)
         if near.size:
             st.sigma_max[near] = np.maximum(st.sigma_max[near], dmg.max_principal(S[near]))
         tens = mean_tensile_pressure(J=J, V0p=self.V0p, kappa=self.kappa, D=st.D)
@@ -502,7 +506,6 @@ class ElementTerms:
         self._cached = (x.copy(), np.ascontiguousarray(summed[:, :3]),
                         float((keep2 * e2).sum() + (keep1 * e1).sum()))
         if by_level is not None:
-            #: The new forces of the updated elements of each bin 0..by_level (n, 3).
             self.updated_forces_by_level = [
                 self._scatter_level(f_shear, f_tension, fcentre, keep2, keep1, level, occupied)
                 for level in range(by_level + 1)]

@@ -57,7 +57,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from hybrid_fx.particles.kernels import REST_TOLERANCE
+from hybrid_fx.particles.kernels import NO_BINS, REST_TOLERANCE
 from hybrid_fx.threads import chunk, threads_for
 
 #: Smallest eigenvalue ratio of A_i for which rho_F is used: bonds spanning a plane or a line
@@ -342,10 +342,12 @@ def _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, level, pas
             j = other[k]
             if j < i:
                 continue  # a bond of two owned particles: its lower end takes it
-            wi = 1.0 if level[i] == pass_level else 0.0
-            wj = 1.0 if level[j] == pass_level else 0.0
-            if wi == 0.0 and wj == 0.0:
-                continue
+            wi = wj = 1.0
+            if pass_level >= 0:  # (a pass of one bin's terms)
+                wi = 1.0 if level[i] == pass_level else 0.0
+                wj = 1.0 if level[j] == pass_level else 0.0
+                if wi == 0.0 and wj == 0.0:
+                    continue
             d0 = x0[j, 0] - x0[i, 0]
             d1 = x0[j, 1] - x0[i, 1]
             d2 = x0[j, 2] - x0[i, 2]
@@ -407,8 +409,7 @@ def bond_forces(bonds, x, x0, g, q, spring, force, *, level=None, pass_level=0):
     """
     start, other, rest = bonds
     if level is None:
-        level = np.zeros(x.shape[0], dtype=np.int64)
-        pass_level = 0
+        level, pass_level = NO_BINS, -1  # every term, no bin to read
     nt = threads_for(start.shape[0] - 1, MIN_PARTICLES_PER_THREAD)
     if nt == 1:
         _bond_force_rows(0, start.shape[0] - 1, start, other, rest, x, x0, g, q, spring, level,

@@ -133,14 +133,17 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
     reach2 = reach * reach
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
-        # The pass takes the terms of its level: particle i's (its density's gradient),
-        # particle j's, and the pair's own (viscosity, conduction) at the finer end's level.
-        li, lj = level[i], level[j]
-        if li != pass_level and lj != pass_level:
-            continue
-        own_i = 1.0 if li == pass_level else 0.0
-        own_j = 1.0 if lj == pass_level else 0.0
-        pair_term = min(li, lj) == pass_level
+        own_i = own_j = 1.0
+        pair_term = True
+        if pass_level >= 0:
+            # The pass takes the terms of its bin: particle i's (its density's gradient),
+            # particle j's, and the pair's own (viscosity, conduction) at the finer end's.
+            li, lj = level[i], level[j]
+            if li != pass_level and lj != pass_level:
+                continue
+            own_i = 1.0 if li == pass_level else 0.0
+            own_j = 1.0 if lj == pass_level else 0.0
+            pair_term = min(li, lj) == pass_level
         if pair_term:
             visc_coef[p] = 0.0
         ex, ey, ez, r2 = _offset(x, i, j)
@@ -268,8 +271,7 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
     vf = 1.0 if viscous_force else 0.0
     m = pi.shape[0]
     if level is None:
-        level = np.zeros(x.shape[0], dtype=np.int64)
-        pass_level = 0
+        level, pass_level = NO_BINS, -1  # every term, no bin to read
     nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
         _forces_range(0, m, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
@@ -310,6 +312,10 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_
             damping[i] += sbuf[t, 3, i]
             if sbuf[t, 4, i] > touching[i]:
                 touching[i] = sbuf[t, 4, i]
+
+
+#: The ``level`` of a pass over every term (with ``pass_level`` -1: no bin is read).
+NO_BINS = np.zeros(0, dtype=np.int64)
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -79,27 +79,13 @@ def kick(y, rates, duration, mass, v_mid):
 
 
 @numba.njit(cache=True, parallel=True)
-def drift_and_predict(y, rates, dt, mass, predicted):
-    """Drift y (c += dt p / m); ``predicted`` = y with p and X half-kicked by ``rates``.
+def drift_and_predict(y, rates, dt, half, mass, predicted):
+    """Drift y (c += dt p / m); ``predicted`` = y with p and X kicked by ``half`` * ``rates``.
 
     The prediction is the state the next evaluation sees: the drifted positions with the
-    momenta and entropies of a further half kick (dt / 2) with the old rates.
-    """
-    half = 0.5 * dt
-    for i in numba.prange(y.shape[0]):
-        for c in range(3):
-            y[i, c] += dt * y[i, 3 + c] / mass[i]
-            predicted[i, c] = y[i, c]
-        for c in range(3, y.shape[1]):
-            predicted[i, c] = y[i, c] + half * rates[i, c]
-
-
-@numba.njit(cache=True, parallel=True)
-def drift_and_predict_by(y, rates, dt, half, mass, predicted):
-    """As :func:`drift_and_predict`, with the prediction's half kick ``half`` times ``rates``.
-
-    Step bins (:mod:`hybrid_fx.solvers.binned_verlet`) drift by their step ``dt`` and predict
-    with rates per finest step of the cycle: ``half`` is half that finest step [us].
+    momenta and entropies of a further half kick with the old rates: ``half`` = dt / 2 for
+    one global step; with step bins (:mod:`hybrid_fx.solvers.binned_verlet`) the rates are
+    per finest step of the cycle and ``half`` is half that finest step [us].
     """
     for i in numba.prange(y.shape[0]):
         for c in range(3):

@@ -62,7 +62,7 @@ def test_drift_moves_positions_and_the_prediction_half_kicks_momenta_and_entropy
     y, r, m = blocked_state(30, rng)
     before = y.copy()
     predicted = np.empty_like(y)
-    state.drift_and_predict(y, r, 0.4, m, predicted)
+    state.drift_and_predict(y, r, 0.4, 0.2, m, predicted)
     assert np.allclose(y[:, :3], before[:, :3] + 0.4 * before[:, 3:6] / m[:, None], rtol=1e-15)
     assert np.array_equal(y[:, 3:], before[:, 3:])
     assert np.array_equal(predicted[:, :3], y[:, :3])
