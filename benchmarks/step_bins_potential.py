@@ -79,10 +79,10 @@ def main() -> None:
     def sample(dt: float) -> None:
         if integ.steps % args.every:
             return
-        own = integ.policy.particle_steps(model.particle_wave, model.particle_rate)
+        own = integ.policy.particle_steps(model.step_bounds.wave, model.step_bounds.rate)
         free = assign_bins(own, min(dt, float(own.min())), max_level=args.max_level)
         bins = limit_bins(model.pi, model.pj, free)
-        wave_only = integ.policy.cfl * float(model.particle_wave.min(initial=np.inf))
+        wave_only = integ.policy.cfl * float(model.step_bounds.wave.min(initial=np.inf))
         samples.append({"t_us": integ.time, "dt_us": dt, "unlimited": update_fraction(free),
                         "wave_only": wave_only / dt,
                         "updates": update_fraction(bins),

@@ -120,11 +120,11 @@ class BinnedRates:
                                 ev.th_l, ev.cv_l, d.linear, d.quadratic, d.conduction,
                                 nb.kernel_reach, force, diss, heat, closing,
                                 in_pass, visc_coef, touching,
-                                stiffening=model.contact_stiffening, level=level_l,
+                                stiffening=model.density_model.contact_stiffening, level=level_l,
                                 pass_level=k)
-            if model.stencil is not None:
+            if model.density_model.stencil is not None:
                 assert ev.g_l is not None and ev.q_l is not None and ev.spring_l is not None
-                deformation.bond_forces(model.bonds, ev.xl, nb.x0, ev.g_l, ev.q_l,
+                deformation.bond_forces(model.density_model.bonds, ev.xl, nb.x0, ev.g_l, ev.q_l,
                                         ev.spring_l, force, level=level_l, pass_level=k)
             if element_forces:
                 force[:n] += element_forces[k]

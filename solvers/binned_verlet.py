@@ -225,7 +225,7 @@ class BinnedCycle:
 
     def keep_sync_inputs(self) -> None:
         """Keep the last evaluation's bound inputs for the next plan (a frame may evaluate)."""
-        self.sync_inputs = self.model.bound_inputs.copy()
+        self.sync_inputs = self.model.step_bounds.inputs.copy()
 
     def plan(self, bounds: StepBounds, max_dt: float, max_steps: int | None
              ) -> tuple[CyclePlan, npt.NDArray[np.int64]]:
@@ -244,7 +244,7 @@ class BinnedCycle:
         if max_dt < step:
             step, bound = max_dt, "landing"
         assert self.sync_inputs is not None
-        own = self.model.own_steps(self.policy, self.sync_inputs)
+        own = self.model.step_bounds.own_steps(self.policy, self.sync_inputs)
         k = HEADROOM + assign_bins(np.maximum(own, step), step, max_level=self.max_level)
         k = self._limited(k, np.ones(k.size, dtype=bool))
         above = int(self.comm.allreduce(int(k.max(initial=HEADROOM)), op=MPI.MAX)) - HEADROOM
@@ -261,7 +261,7 @@ class BinnedCycle:
         From the last evaluation's bounds (every pair and element of a particle at a
         boundary was in it). Returns the new bins, or None where none changed on any rank.
         """
-        own = self.model.own_steps(self.policy, self.model.bound_inputs)
+        own = self.model.step_bounds.own_steps(self.policy, self.model.step_bounds.inputs)
         ask = level.copy()
         short = active & (own < REFINE_BELOW * np.ldexp(finest, level) * (1 - 1e-12))
         if self.comm.allreduce(int(short.any()), op=MPI.MAX) == 0:

@@ -189,10 +189,10 @@ class Integrator:
         state (so a run restarted from a frame takes the steps the unbroken run took).
         """
         m = self.model
-        pending, viscous = m.bounds, m.viscous
-        m.bounds = StepBounds()
+        pending, viscous = m.step_bounds.pending, m.viscous
+        m.step_bounds.pending = StepBounds()
         rates = m.rates(self.time, self.state())
-        m.bounds, m.viscous = pending, viscous
+        m.step_bounds.pending, m.viscous = pending, viscous
         return rates
 
     def restore(self, y: npt.NDArray[np.float64], *, time: float, steps: int,
@@ -214,27 +214,27 @@ class Integrator:
             self._binned.rows = None
             self.bins.first_step = steps
             if evaluated is not None:
-                pending = self.model.bounds
+                pending = self.model.step_bounds.pending
                 state = np.array(evaluated, dtype=np.float64)
                 self.bins.start(time, state)
                 self._binned.evaluated = state
-                self.model.bounds = pending
+                self.model.step_bounds.pending = pending
             return
         if self.scheme == "kdk" and evaluated is not None:
-            pending = self.model.bounds
+            pending = self.model.step_bounds.pending
             state = np.array(evaluated, dtype=np.float64)
             self._kdk.rates = self.model.rates(time, state)
             self._kdk.evaluated = state
-            self.model.bounds = pending
+            self.model.step_bounds.pending = pending
 
     def _bounds(self) -> StepBounds:
-        b = self.model.take_step_bounds()
+        b = self.model.step_bounds.take(self.model.comm)
         if not b.finite:  # no evaluation yet: one that counts (and opens a kdk step)
             y = self.state()
             rates = self.model.rates(self.time, y)
             if self.scheme == "kdk":
                 self._kdk.rates, self._kdk.evaluated = rates, y
-            b = self.model.take_step_bounds()
+            b = self.model.step_bounds.take(self.model.comm)
         return b
 
     def step(self, *, max_dt: float = np.inf, max_steps: int | None = None) -> float:
@@ -270,7 +270,7 @@ class Integrator:
             bins.start(self.time, self.state())
             ctx.evaluated = self.state()
         try:
-            plan, level = bins.plan(model.take_step_bounds(), max_dt, max_steps)
+            plan, level = bins.plan(model.step_bounds.take(model.comm), max_dt, max_steps)
         except ValueError as err:
             raise NumericalBlowUp(f"{err} at t = {self.time:.6g} us") from None
         terms = self.terms
@@ -297,7 +297,8 @@ class Integrator:
             if updated is not None:
                 self.x.getArray()[:] = updated.ravel()
             if ctx.position < plan.positions:
-                model.bounds = StepBounds()  # the plan reads the sync evaluation's alone
+                # The plan reads the sync evaluation's bounds alone.
+                model.step_bounds.pending = StepBounds()
                 finer = bins.refine(level, active, plan.finest)
                 if finer is not None:
                     self._set_levels(finer, plan.largest)

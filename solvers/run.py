@@ -56,8 +56,8 @@ class Simulation:
             "affine_corrected":
                 "density eq 4 corrected to rho0/det F under affine strain + contact eq 5",
         }[self.model.density]
-        if self.model.contact_stiffening > 0:
-            density += f", eq 5 stiffened (gamma = {self.model.contact_stiffening:g})"
+        if self.model.density_model.contact_stiffening > 0:
+            density += f", eq 5 stiffened (gamma = {self.model.density_model.contact_stiffening:g})"
         terms = [density, "particle pressure forces dU0/dc", *eos]
         d = self.model.dissipation
         if d.linear > 0 or d.quadratic > 0:
@@ -384,7 +384,7 @@ def _write_checkpoint(sim: Simulation, out: Path, y: np.ndarray, *, start: dict[
     model, integ = sim.model, sim.integrator
     comm = model.comm
     # The bounds the next step will use: global minima over this step's evaluations.
-    bounds = model.bounds.reduce(comm)
+    bounds = model.step_bounds.pending.reduce(comm)
     el = model.elements
     totals = el.totals() if el is not None else {}
     scalars = {
@@ -423,7 +423,7 @@ def _restore(sim: Simulation, ckpt: checkpoint.Checkpoint) -> dict[str, Any]:
     integ.restore(ckpt.rows(model.particles.key), time=float(sc["time_us"]),
                   steps=int(sc["steps"]), evaluated=ckpt.evaluated_rows(model.particles.key))
     integ.bound_counts.update(sc["bound_counts"])
-    model.bounds = StepBounds(**sc["bounds"])
+    model.step_bounds.pending = StepBounds(**sc["bounds"])
     return {"wall_s": float(sc["wall_s"]), "solve_s": float(sc["solve_s"]),
             "legs": int(sc["legs"])}
 

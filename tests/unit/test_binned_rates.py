@@ -49,7 +49,7 @@ def test_the_bins_terms_add_up_to_the_rates_and_each_bin_conserves_momentum():
     # every kind of term is at work: contact pairs, viscosity, conduction, elements
     assert comm.allreduce(int(np.count_nonzero(model.r0 == 0))) > 0
     assert comm.allreduce(int(np.count_nonzero(model.viscous.coef))) > 0
-    assert model.elements is not None and model.stencil is not None
+    assert model.elements is not None and model.density_model.stencil is not None
     np.testing.assert_allclose(rows[:, :, 3:6].sum(axis=0), whole[:, 3:6], rtol=0,
                                atol=1e-12 * scale)
     np.testing.assert_allclose(rows[:, :, 6].sum(axis=0), whole[:, 6], rtol=1e-10,

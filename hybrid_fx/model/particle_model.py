@@ -12,14 +12,13 @@ particle is suddenly heated (first contact at 10 km/s: one explicit step raised 
 and the temperature by e^12); dX/dt is the same equation without the exponential.
 
 One evaluation (collective): Verlet check -> (rebuild halo and pairs) -> halo positions and
-velocities -> kernel density -> EOS -> halo of m P/rho^2, c, theta -> pair forces.
+velocities -> density (:mod:`.density`) -> EOS (:mod:`.material_state`) -> halo of m P/rho^2,
+c, theta -> pair, bond and element forces -> step bounds (:mod:`.step_records`).
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -27,93 +26,24 @@ from mpi4py import MPI
 
 from hybrid_fx import diagnostics, kick_viscosity
 from hybrid_fx.diagnostics import NumericalBlowUp
-from hybrid_fx.eos import EquationOfState, eos_arrays, stack_tables
+from hybrid_fx.eos import EquationOfState
 from hybrid_fx.kick_viscosity import ViscousRecord
 from hybrid_fx.materials import Material
+from hybrid_fx.model.density import KERNEL_BETA, ParticleDensity
+from hybrid_fx.model.evaluation import Dissipation, EvaluationInputs, Fields
+from hybrid_fx.model.material_state import X_MIN, MaterialState
+from hybrid_fx.model.step_records import BoundInputs, ParticleStepBounds
 from hybrid_fx.neighbourhood import Neighbourhood
 from hybrid_fx.particles import deformation, kernels, state
 from hybrid_fx.particles.lattice import ParticleSet
-from hybrid_fx.particles.stencil_density import STENCIL_FORMS, StencilDensity
-from hybrid_fx.scene import DENSITY_MODELS, VISCOSITY_UPDATES
-from hybrid_fx.step_bounds import StepBounds, StepPolicy
+from hybrid_fx.scene import VISCOSITY_UPDATES
 from hybrid_fx.threads import zeros
 
 log = logging.getLogger(__name__)
 
-#: 1/(2 alpha^3) of eq 5: equal pair stiffness of the two kernels at first contact for an
-#: interior BCC particle (nhat = 8, 2 h = rest distance): 3/(8 r0) = beta / (2 h).
-KERNEL_BETA = 3.0 / 8.0
 BLOCK = 7
-#: Floor of the entropy variable X = exp(s/c_v): conduction may cool a particle, never to 0 K.
-X_MIN = 1e-300
-
-
 class InitialContact(ValueError):
     """Bodies placed so close that they interact at t = 0 (a scene mistake)."""
-
-
-@dataclass(frozen=True)
-class Dissipation:
-    """Dimensionless coefficients of the numerical viscosity (eq 27) and conduction (eq 30)."""
-
-    linear: float
-    quadratic: float
-    conduction: float
-
-
-@dataclass
-class Fields:
-    """Owned particles' derived fields at the last evaluation (for output and diagnostics)."""
-
-    rho: npt.NDArray[np.float64]
-    pressure: npt.NDArray[np.float64]
-    temperature: npt.NDArray[np.float64]
-    sound_speed: npt.NDArray[np.float64]
-    internal_energy: npt.NDArray[np.float64]
-
-
-@dataclass
-class EvaluationInputs:
-    """What an evaluation's force passes read: owned and local (owned + halo) arrays."""
-
-    x: npt.NDArray[np.float64]
-    v: npt.NDArray[np.float64]
-    vmax2: float
-    xl: npt.NDArray[np.float64]
-    vl: npt.NDArray[np.float64]
-    mass_l: npt.NDArray[np.float64]
-    rho0_l: npt.NDArray[np.float64]
-    h_l: npt.NDArray[np.float64]
-    nhat_l: npt.NDArray[np.float64]
-    cv_l: npt.NDArray[np.float64]
-    a_l: npt.NDArray[np.float64]
-    a_ref_l: npt.NDArray[np.float64]
-    c_l: npt.NDArray[np.float64]
-    th_l: npt.NDArray[np.float64]
-    g_l: npt.NDArray[np.float64] | None
-    q_l: npt.NDArray[np.float64] | None
-    spring_l: npt.NDArray[np.float64] | None
-    rho: npt.NDArray[np.float64]
-    c: npt.NDArray[np.float64]
-    theta: npt.NDArray[np.float64]
-    pressure: npt.NDArray[np.float64]
-    stencil_active: npt.NDArray[np.bool_] | None
-    rebuilds: int
-
-
-class BoundInputs(NamedTuple):
-    """What an evaluation's per-particle step bounds are made of (owned rows)."""
-
-    closing: npt.NDArray[np.float64]
-    damping: npt.NDArray[np.float64]
-    touching: npt.NDArray[np.float64]
-    rho: npt.NDArray[np.float64]
-    c: npt.NDArray[np.float64]
-    velocity: npt.NDArray[np.float64]
-
-    def copy(self) -> BoundInputs:
-        """The same, every array copied (kept past the next evaluation)."""
-        return BoundInputs(*(a.copy() for a in self))
 
 
 class ParticleModel:
@@ -137,48 +67,25 @@ class ParticleModel:
     def __init__(self, comm: MPI.Comm, particles: ParticleSet, materials: list[Material], *,
                  dissipation: Dissipation, strength: bool = True, density: str = "affine_corrected",
                  viscosity_update: str = "rates", contact_stiffening: float = 0.0):
-        if density not in DENSITY_MODELS:
-            raise ValueError(f"density must be one of {DENSITY_MODELS}, got {density!r}")
         if viscosity_update not in VISCOSITY_UPDATES:
             raise ValueError(f"viscosity_update must be one of {VISCOSITY_UPDATES}, "
                              f"got {viscosity_update!r}")
-        if not contact_stiffening >= 0.0:
-            raise ValueError(f"contact_stiffening must be >= 0, got {contact_stiffening!r}")
+        #: The reference density (eqs 4 and 5, and the stencil's term).
+        self.density_model = ParticleDensity(density, contact_stiffening=contact_stiffening)
         self.density = density
         self.viscosity_update = viscosity_update
-        #: gamma of the stiffened eq 5 kernel [-] (0: eq 5 as printed).
-        self.contact_stiffening = float(contact_stiffening)
         #: The first non-finite derived field seen (text for the blow-up diagnosis), or "".
         self.first_bad_field = ""
         self._last_x: npt.NDArray[np.float64] | None = None  # positions at the last evaluation
-        # The stencil of the deformation-gradient densities, found at rest (None: eq 4).
-        self.stencil: StencilDensity | None = None
-        #: The owned particles' reference bonds in the current pair list (stencil forms).
-        self._bonds: deformation.Bonds | None = None
-        #: Owned particles whose stencil term counted at the last evaluation.
-        self.gradient_density_count = 0
         self.comm = comm
         self.particles = particles
         self.dissipation = dissipation
-        #: Each material's EOS, in material order (for the phase fractions, tests).
-        self.eos = [EquationOfState(m.reference_table()) for m in materials]
-        self.eos_params, self.eos_tables, self.eos_grids = stack_tables(
-            [e.reference for e in self.eos])
-        self.cv = np.array([m.specific_heat for m in materials])[particles.material]
+        #: Each particle's EOS and specific heat.
+        self.material_state = MaterialState(materials, particles.material, particles.mass)
         self.nbr = Neighbourhood(comm, particles, cv=self.cv,
                                  usable=np.zeros(particles.size_local, dtype=bool))
         self.evaluations = 0
-        #: Step bounds found by the evaluations since the last :meth:`take_step_bounds`.
-        #: The skin travel bound keeps a body in free flight from jumping from outside the
-        #: neighbour lists deep into contact within one step (the CFL bound knows only cold
-        #: sound speeds until contact; at 70 km/s that step put 3.7% of the energy in,
-        #: docs/stability.md).
-        self.bounds = StepBounds()
         self.fields: Fields | None = None
-        #: Each owned particle's wave and viscous-rate bounds [us] at the last evaluation
-        #: (:func:`hybrid_fx.particles.kernels.particle_step_bounds`).
-        self.particle_wave = np.full(particles.size_local, np.inf)
-        self.particle_rate = np.full(particles.size_local, np.inf)
         #: The last evaluation's viscous record (for exact heating in kick-drift-kick).
         self.viscous: ViscousRecord | None = None
         #: Element forces on the owned particles in the last evaluation (n, 3).
@@ -192,8 +99,20 @@ class ParticleModel:
             terms = ElementTerms(comm, particles, materials)
             if comm.allreduce(terms.size_local) > 0:
                 self.elements = terms
-        self._shear_c2 = np.zeros(particles.size_local)
-        self._shear_version = -1  # the element state version _shear_c2 was computed at
+        #: The step bounds of the evaluations (per particle, and global until taken).
+        self.step_bounds = ParticleStepBounds(self.particles.h, self.particles.rho0,
+                                              skin=self.nbr.skin, elements=self.elements)
+
+    # -- the parts' state, by the names the integrators and tests read ------------------
+    @property
+    def eos(self) -> list[EquationOfState]:
+        """Each material's EOS, in material order."""
+        return self.material_state.eos
+
+    @property
+    def cv(self) -> npt.NDArray[np.float64]:
+        """Specific heat of each owned particle [Mbar cm3/(g kK)]."""
+        return self.material_state.cv
 
     # -- state layout ------------------------------------------------------------------
     @property
@@ -222,11 +141,6 @@ class ParticleModel:
         return self.nbr.rebuilds
 
     @property
-    def bonds(self) -> deformation.Bonds | None:
-        """The owned particles' reference bonds in the current pair list (stencil forms)."""
-        return self._bonds
-
-    @property
     def max_halo(self) -> int:
         """Largest number of halo particles held so far on this rank."""
         return self.nbr.max_halo
@@ -241,21 +155,17 @@ class ParticleModel:
 
     def entropy(self, y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Total entropy S = m c_v ln X of each owned particle [Mbar cm3/kK] (local)."""
-        return self.particles.mass * self.cv * np.log(np.maximum(y[:, 6], X_MIN))
+        return self.material_state.entropy(y[:, 6])
 
     def entropy_variable(self, S: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """The state's X = exp(S / (m c_v)) for total entropies S (local)."""
-        return np.exp(S / (self.particles.mass * self.cv))
+        return self.material_state.entropy_variable(S)
 
     # -- neighbour bookkeeping -----------------------------------------------------------
     def _pairs(self, xl: npt.NDArray[np.float64]) -> None:
         nb = self.nbr
         nb.build_pairs(xl)
-        if self.stencil is not None:
-            nb.r0 = deformation.bonded_pairs(nb.pi, nb.pj, nb.r0, nb.x0, nb.columns[2],
-                                             nb.body, nb.usable_local)
-            self._bonds = deformation.reference_bonds(nb.pi, nb.pj, nb.r0,
-                                                      size_local=self.size_local)
+        self.density_model.pairs_built(nb)
 
     def _limit_radii_at_rest(self) -> None:
         """Shrink h_p where a non-reference pair of one body sits inside the eq 5 support.
@@ -281,11 +191,8 @@ class ParticleModel:
         n = self.size_local
         self.radii_capped = int(np.count_nonzero(h[:n] < self.particles.h))
         self.particles.h = np.ascontiguousarray(h[:n])
-        if self.density in STENCIL_FORMS:
-            # A_i = sum D D^T of each owned particle's reference bonds, all present at rest.
-            self.stencil = StencilDensity.at_rest(self.density, nb.pi, nb.pj, nb.r0, xl,
-                                                  size_local=n, nhat=self.particles.nhat)
-            nb.usable = self.stencil.usable
+        # A_i = sum D D^T of each owned particle's reference bonds, all present at rest.
+        self.density_model.at_rest(nb, xl, nhat=self.particles.nhat)
         nb.invalidate()  # halo copies of h are stale: rebuild at the first evaluation
         hl = nb.columns[2]
         touching = (~same) & ((r < 2 * hl[pi]) | (r < 2 * hl[pj]))
@@ -318,9 +225,10 @@ class ParticleModel:
                             d.linear, d.quadratic, d.conduction, nb.kernel_reach, force, diss,
                             heat, closing, damping, visc_coef, touching,
                             viscous_force=self.viscosity_update == "rates",
-                            stiffening=self.contact_stiffening)
-        if self.stencil is not None:
-            deformation.bond_forces(self._bonds, ev.xl, nb.x0, ev.g_l, ev.q_l, ev.spring_l, force)
+                            stiffening=self.density_model.contact_stiffening)
+        if self.density_model.stencil is not None:
+            deformation.bond_forces(self.density_model.bonds, ev.xl, nb.x0, ev.g_l, ev.q_l,
+                                    ev.spring_l, force)
         if self.elements is not None:
             self.element_force = self.elements.forces(ev.x)
             force[:n] += self.element_force
@@ -357,28 +265,16 @@ class ParticleModel:
         if nb.need_pairs:
             self._pairs(xl)
         mass_l, rho0_l, h_l, nhat_l, cv_l = nb.columns
-        rho_ref, rho_contact = rho0_l.copy(), np.zeros(xl.shape[0])
-        kernels.kernel_density(nb.pi, nb.pj, nb.r0, xl, rho0_l, h_l, nhat_l, KERNEL_BETA,
-                               rho_ref, rho_contact, stiffening=self.contact_stiffening)
-        if self.stencil is not None:
-            assert self._bonds is not None  # (made with the pairs)
-            terms = self.stencil.evaluate(self._bonds, xl, nb.x0, rho_ref[:n],
-                                          nhat=self.particles.nhat, rho0_local=rho0_l)
-            rho_o = terms.rho_ref + rho_contact[:n]
-            self.gradient_density_count = terms.count
-        else:
-            rho_o = rho_ref[:n] + rho_contact[:n]
-        s = self.cv * np.log(np.maximum(y[:, 6], X_MIN))
-        u, p, theta, c = (np.empty(n) for _ in range(4))
-        eos_arrays(self.particles.material, rho_o, s, self.eos_params, self.eos_tables,
-                   self.eos_grids, u, p, theta, c)
+        dens = self.density_model.evaluate(nb, xl, nhat=self.particles.nhat)
+        rho_o = dens.rho
+        u, p, theta, c = self.material_state.evaluate(rho_o, y[:, 6])
         a = m * p / rho_o**2
         g_l = q_l = spring_l = None
-        if self.stencil is not None:
+        if dens.stencil is not None:
             # The bond terms' factors a_ref, q_i, G_i and the fade's spring (0 where the
             # stencil term does not count), to the halo with a, c and theta.
             a_l, c_l, th_l, a_ref_l, q_l, g_l, spring_l, *extra_l = nb.local_columns(
-                (a, c, theta, *terms.factors(a), *extra))
+                (a, c, theta, *ParticleDensity.halo_factors(dens, a), *extra))
         else:
             a_l, c_l, th_l, *extra_l = nb.local_columns((a, c, theta, *extra))
             a_ref_l = a_l
@@ -387,27 +283,21 @@ class ParticleModel:
                        h_l=h_l, nhat_l=nhat_l, cv_l=cv_l, a_l=a_l, a_ref_l=a_ref_l, c_l=c_l,
                        th_l=th_l, g_l=g_l, q_l=q_l, spring_l=spring_l, rho=rho_o, c=c,
                        theta=theta, pressure=p,
-                       stencil_active=None if self.stencil is None else terms.active,
+                       stencil_active=None if dens.stencil is None else dens.stencil.active,
                        rebuilds=nb.rebuilds), list(extra_l)
 
     def record_bounds(self, ev: EvaluationInputs, closing: npt.NDArray[np.float64],
                       damping: npt.NDArray[np.float64], touching: npt.NDArray[np.float64]
                       ) -> None:
         """An evaluation's step bounds, per particle and global; local."""
-        n, nb = self.size_local, self.nbr
+        n = self.size_local
         c, rho_o = ev.c, ev.rho
         if ev.stencil_active is not None:
             # The stencil term can carry force with every bond stretched (a lateral
             # stretch), whether or not a pair is compressed.
             touching[:n] = np.maximum(touching[:n], ev.stencil_active)
-        #: What the last evaluation's per-particle bounds were made of.
-        self.bound_inputs = BoundInputs(closing[:n], damping[:n], touching[:n], rho_o, c, ev.v)
-        wave, rate = self.particle_wave, self.particle_rate
-        self._particle_bounds(self.bound_inputs, wave, rate)
-        vmax2 = ev.vmax2
-        travel = 0.5 * nb.skin / np.sqrt(vmax2) if vmax2 > 0.0 else np.inf
-        self.bounds.tighten(wave=float(wave.min(initial=np.inf)),
-                            rate=float(rate.min(initial=np.inf)), travel=travel)
+        self.step_bounds.record(BoundInputs(closing[:n], damping[:n], touching[:n], rho_o, c,
+                                            ev.v), vmax2=ev.vmax2)
         self._last_x = ev.x
         self.evaluations += 1
 
@@ -424,41 +314,6 @@ class ParticleModel:
                                        "temperature": ev.theta, "sound speed": ev.c,
                                        "force": force})
 
-    def _particle_bounds(self, inputs: BoundInputs, wave: npt.NDArray[np.float64],
-                         rate: npt.NDArray[np.float64]) -> None:
-        """Each owned particle's wave and rate bounds [us] from :attr:`bound_inputs`; local."""
-        closing, damping, touching, rho, c, _ = inputs
-        # Elements add the shear wave speed: c^2 + 4/3 mu / rho0.
-        # A particle with no force-carrying pair and no intact element is free: its sound
-        # speed bounds nothing (hot free debris set the shot's step, docs/stability.md).
-        if self.elements is not None:
-            if self._shear_version != self.elements.state_version:  # the same on all ranks
-                # Failed and damaged elements carry less shear wave: the bound follows them.
-                self._shear_c2 = self.elements.wave_speed_squared_shear()
-                self._shear_version = self.elements.state_version
-            c_wave = np.sqrt(c * c + self._shear_c2)
-            touching = np.maximum(touching, self._shear_c2 > 0.0)
-        else:
-            c_wave = c
-        kernels.particle_step_bounds(self.particles.h, self.particles.rho0, rho, c_wave,
-                                     closing, damping, touching, wave, rate)
-
-    def own_steps(self, policy: StepPolicy, inputs: BoundInputs) -> npt.NDArray[np.float64]:
-        """Each owned particle's own step [us] from kept :attr:`bound_inputs`; local.
-
-        The elements' shear term is the current element state's (a bin plan after the
-        step's inelastic update sees what a restart from that state sees).
-        """
-        wave, rate = np.empty(self.size_local), np.empty(self.size_local)
-        self._particle_bounds(inputs, wave, rate)
-        speed = np.sqrt(np.einsum("ij,ij->i", inputs.velocity, inputs.velocity))
-        with np.errstate(divide="ignore"):
-            # The skin travel bound, per particle: no particle moves more than half the
-            # skin within its own step (its bin's step is what it moves between the
-            # evaluations of its terms).
-            travel = np.where(speed > 0.0, 0.5 * self.nbr.skin / speed, np.inf)
-        return np.minimum(policy.particle_steps(wave, rate), travel)
-
     def viscous_relaxation(self, y: npt.NDArray[np.float64], duration: float
                            ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         """A kick's viscous impulses and their heat as dX; collective (:mod:`.kick_viscosity`)."""
@@ -472,12 +327,6 @@ class ParticleModel:
         assert self.viscous is not None, "no evaluation yet"
         return kick_viscosity.exact_heating(self.nbr, self.particles.mass, self.cv,
                                             self.viscous, v_mid, duration)
-
-    def take_step_bounds(self) -> StepBounds:
-        """Global step bounds found since the last call, and reset them; collective."""
-        out = self.bounds.reduce(self.comm)
-        self.bounds = StepBounds()
-        return out
 
     # -- diagnostics ---------------------------------------------------------------------
     def energies(self, y: npt.NDArray[np.float64]) -> tuple[float, float]:

@@ -44,7 +44,7 @@ def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale, stif
     if density != "kernel":
         # Both reference densities are in play: the stencil's for most particles, eq 4 for
         # the rest.
-        n_f = comm.allreduce(model.gradient_density_count)
+        n_f = comm.allreduce(model.density_model.stencil_count)
         assert 0.5 * comm.allreduce(ps.size_local) < n_f < comm.allreduce(ps.size_local)
     all_keys = np.sort(np.concatenate(comm.allgather(ps.key)))
     checked = 0
