@@ -119,7 +119,7 @@ class Numerics:
     cfl: float = 0.4
     scheme: str = "kdk"
     viscous_safety: float = 0.6
-    viscosity_linear: float = 0.5
+    viscosity_linear: float = 0.25
     viscosity_quadratic: float = 1.0
     conduction: float = 0.1
     contact_stiffening: float = 0.0

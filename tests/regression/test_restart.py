@@ -74,10 +74,12 @@ def test_restart_reproduces_the_unbroken_run(legs):
     times_b, key_b, x_b, v_b = frames(parts)
     # The broken run's series holds the unbroken one's frames plus the one it stopped at
     # (unless that step landed on an output time).
-    stop = first["sim_time_us"]
-    extra = [] if any(abs(t - stop) < 1e-12 for t in times_a) else [pytest.approx(stop)]
-    assert sorted(set(times_b) - set(times_a)) == extra
-    assert set(times_a) <= set(times_b)
+    # Times to 1e-12 us: with the viscosity in the kicks the legs' clocks may part in the
+    # last bit (as their positions do within 1e-12 below).
+    stop = round(first["sim_time_us"], 12)
+    set_a, set_b = ({round(t, 12) for t in times} for times in (times_a, times_b))
+    assert set_b - set_a == ({stop} - set_a)
+    assert set_a <= set_b
     assert np.array_equal(key_a, key_b)
     assert np.abs(x_a - x_b).max() < 1e-12  # [cm]; the blocks are 0.4 cm thick
     assert np.abs(v_a - v_b).max() < 1e-10 * np.abs(v_a).max()

@@ -40,18 +40,21 @@ def test_report_files_are_written(report):
 
 def test_the_affine_corrected_density_removes_the_kernels_uniaxial_error(report):
     # Planar Al-Al impact at 5 km/s, 0.5 mm cells. The eq 4 kernel reads low under uniaxial
-    # strain (DESIGN.md section 5), so the shocked pressure is low; the default density is
-    # exact there. Measured (1 rank, 2026-12-17): kernel P -14.4%, particle density -4.0%,
-    # Us +20.8%; affine-corrected P -3.9%, density -1.8%, lattice density -1.5%, Us +4.8%.
+    # strain (DESIGN.md section 5), so its shock runs fast through a lattice that is not
+    # compressed enough; the default density is exact there. Measured (1 rank, 2026-12-20,
+    # c_l = 0.25): kernel Us +14.2%, lattice density -3.5% (P -0.7%, particle density
+    # -0.6%); affine-corrected Us +2.1%, P +0.3%, density -0.2%, lattice density -0.15%.
+    # (With c_l = 0.5, 2026-12-17: kernel Us +20.8%, P -14.4%; affine Us +4.8%, P -3.9%.)
     _, results = report
     (kernel,) = _samples(results, "planar_5kms", "kernel")
     (grad,) = _samples(results, "planar_5kms", "affine_corrected")
-    assert abs(grad["errors"]["pressure"]) < 0.05
-    assert abs(grad["errors"]["density"]) < 0.03
-    assert abs(grad["errors"]["lattice_density"]) < 0.03
-    assert abs(grad["errors"]["shock_speed"]) < 0.08
-    assert kernel["errors"]["pressure"] < -0.08  # the method's own error, still there
-    assert abs(grad["errors"]["pressure"]) < abs(kernel["errors"]["pressure"]) / 3
+    assert abs(grad["errors"]["pressure"]) < 0.03
+    assert abs(grad["errors"]["density"]) < 0.02
+    assert abs(grad["errors"]["lattice_density"]) < 0.02
+    assert abs(grad["errors"]["shock_speed"]) < 0.04
+    assert kernel["errors"]["shock_speed"] > 0.08  # the method's own error, still there
+    assert kernel["errors"]["lattice_density"] < -0.02
+    assert abs(grad["errors"]["shock_speed"]) < abs(kernel["errors"]["shock_speed"]) / 3
 
 
 def test_elastic_wave_speed_and_stress_jump_converge(report):

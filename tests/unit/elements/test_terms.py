@@ -1,7 +1,8 @@
 """The element half inside the model: energy through plastic flow and failure, spall threshold.
 
 Runs serially and under mpirun (element forces on ghost corners go through the reverse
-scatter; the FD gradient test in tests/unit/model/test_particle_model.py covers them with elements active).
+scatter; the FD gradient test in tests/unit/model/test_particle_model.py covers them with
+elements active).
 """
 
 import numpy as np

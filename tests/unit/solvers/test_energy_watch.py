@@ -21,7 +21,8 @@ def test_a_drift_beyond_the_alarm_stops_the_stepping_with_a_diagnosis():
     sim = blocks(1e-9)
     watch = energy_watch(sim)
     with pytest.raises(NumericalBlowUp, match=r"total energy drifted by .*energy_alarm = 1e-09"):
-        sim.integrator.run_until(1.0, on_step=watch)
+        for _ in range(ALARM_STEPS + 1):
+            watch(sim.integrator.step())
     assert sim.integrator.steps == ALARM_STEPS
 
 
