@@ -17,6 +17,7 @@ lists (owned rows in, halo rows out). Both are collective on the communicator.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
@@ -24,13 +25,31 @@ from mpi4py import MPI
 from hybrid_fx.particles.neighbours import _BITS, _cell_keys
 
 
-def _neighbour_keys(keys: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
-    """The 27 bin keys around each key, shape (n, 27)."""
-    mask = (1 << _BITS) - 1
-    c = np.stack([(keys >> (2 * _BITS)) & mask, (keys >> _BITS) & mask, keys & mask], axis=1)
-    d = np.array([(a, b, e) for a in (-1, 0, 1) for b in (-1, 0, 1) for e in (-1, 0, 1)])
-    nc = c[:, None, :] + d[None, :, :]
-    return (nc[..., 0] << (2 * _BITS)) | (nc[..., 1] << _BITS) | nc[..., 2]
+@numba.njit(cache=True)
+def _near_bins(keys, bins):
+    """Which bin keys have one of their 27 neighbour bins (themselves included) in ``bins``.
+
+    ``bins`` sorted; a neighbour off the key grid's range is none. Local, compiled: one
+    binary search per neighbour.
+    """
+    hi = (1 << _BITS) - 1
+    out = np.zeros(keys.shape[0], np.bool_)
+    for a in range(keys.shape[0]):
+        k = keys[a]
+        cx, cy, cz = (k >> (2 * _BITS)) & hi, (k >> _BITS) & hi, k & hi
+        for nx in range(max(cx - 1, 0), min(cx + 1, hi) + 1):
+            for ny in range(max(cy - 1, 0), min(cy + 1, hi) + 1):
+                for nz in range(max(cz - 1, 0), min(cz + 1, hi) + 1):
+                    key = (nx << (2 * _BITS)) | (ny << _BITS) | nz
+                    p = np.searchsorted(bins, key)
+                    if p < bins.shape[0] and bins[p] == key:
+                        out[a] = True
+                        break
+                if out[a]:
+                    break
+            if out[a]:
+                break
+    return out
 
 
 class SpatialHalo:
@@ -68,8 +87,9 @@ class SpatialHalo:
         hi = x.max(axis=0) if len(x) else np.full(3, -np.inf)
         boxes = np.array(comm.allgather(np.concatenate([lo, hi])))
         r = self.reach
-        keys = np.unique(_cell_keys(np.ascontiguousarray(x), r)) if len(x) else \
-            np.empty(0, np.int64)
+        # The occupied bins, and each owned particle's (the send lists are decided per bin).
+        keys, bin_of = np.unique(_cell_keys(np.ascontiguousarray(x), r), return_inverse=True) \
+            if len(x) else (np.empty(0, np.int64), np.empty(0, np.int64))
         mask = (1 << _BITS) - 1
         centres = (np.stack([(keys >> (2 * _BITS)) & mask, (keys >> _BITS) & mask,
                              keys & mask], axis=1) - (1 << (_BITS - 1)) + 0.5) * r
@@ -82,17 +102,14 @@ class SpatialHalo:
                           axis=1)
             outgoing.append(keys[near])
         incoming = self._alltoallv(outgoing)
-        pkeys = _neighbour_keys(_cell_keys(np.ascontiguousarray(x), r)) if len(x) else \
-            np.empty((0, 27), np.int64)
         send = []
         for q in range(size):
             bins = np.sort(incoming[q])
-            if bins.size == 0 or pkeys.shape[0] == 0:
+            if bins.size == 0 or keys.size == 0:
                 send.append(np.empty(0, np.int64))
                 continue
-            pos = np.clip(np.searchsorted(bins, pkeys), 0, bins.size - 1)
-            hit = np.any(bins[pos] == pkeys, axis=1)
-            send.append(np.flatnonzero(hit).astype(np.int64))
+            # An owned particle goes to q when its bin touches one of q's occupied bins.
+            send.append(np.flatnonzero(_near_bins(keys, bins)[bin_of]).astype(np.int64))
         self._send = send
         self._recv_counts = np.array(comm.alltoall([s.size for s in send]), dtype=np.int64)
 
@@ -122,4 +139,18 @@ class SpatialHalo:
         if self.comm.size == 1:
             return owned[:0].copy()
         blocks = [np.ascontiguousarray(owned[s]) for s in self._send]
+        return np.concatenate(self._alltoallv(blocks))
+
+    def exchange_columns(self, columns: list[npt.NDArray[np.float64]]
+                         ) -> npt.NDArray[np.float64]:
+        """Halo rows of several 2-D owned arrays (n, w_k) at once, side by side; collective.
+
+        The same as :meth:`exchange` of their column stack, (num_ghosts, sum w_k), but only
+        the rows sent are copied.
+        """
+        width = sum(c.shape[1] for c in columns)
+        if self.comm.size == 1:
+            return np.empty((0, width))
+        blocks = [np.concatenate([c[s] for c in columns], axis=1) if s.size else
+                  np.empty((0, width)) for s in self._send]
         return np.concatenate(self._alltoallv(blocks))

@@ -131,12 +131,17 @@ class Neighbourhood:
         """
         if self.comm.size == 1:
             return list(columns)
-        stacked = self.local(np.column_stack(columns))
+        n = self.size_local
+        flat = [c.reshape(n, -1) for c in columns]
+        halo = self.halo.exchange_columns(flat)
+        ng = halo.shape[0]
         out, k = [], 0
-        for c in columns:
-            width = 1 if c.ndim == 1 else c.shape[1]
-            block = stacked[:, k] if c.ndim == 1 else stacked[:, k:k + width]
-            out.append(np.ascontiguousarray(block))
+        for c, f in zip(columns, flat, strict=True):
+            width = f.shape[1]
+            local = np.empty((n + ng, width))
+            local[:n] = f
+            local[n:] = halo[:, k:k + width]
+            out.append(local.reshape((n + ng, *c.shape[1:])))
             k += width
         return out
 
