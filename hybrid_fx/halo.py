@@ -113,11 +113,17 @@ class SpatialHalo:
         self._send = send
         self._recv_counts = np.array(comm.alltoall([s.size for s in send]), dtype=np.int64)
 
-    def _alltoallv(self, blocks: list[np.ndarray]) -> list[np.ndarray]:
-        """Send blocks[q] to rank q; return what each rank sent here (collective)."""
+    def _alltoallv(self, blocks: list[np.ndarray], rcounts: np.ndarray | None = None
+                   ) -> list[np.ndarray]:
+        """Send blocks[q] to rank q; return what each rank sent here (collective).
+
+        ``rcounts``: the rows each rank sends here, where known (the halo's own lists);
+        None exchanges them first.
+        """
         comm = self.comm
         counts = np.array([b.shape[0] for b in blocks], dtype=np.int64)
-        rcounts = np.array(comm.alltoall(counts.tolist()), dtype=np.int64)
+        if rcounts is None:
+            rcounts = np.array(comm.alltoall(counts.tolist()), dtype=np.int64)
         tail = blocks[0].shape[1:] if blocks else ()
         width = int(np.prod(tail)) if tail else 1
         dtype = blocks[0].dtype
@@ -139,7 +145,7 @@ class SpatialHalo:
         if self.comm.size == 1:
             return owned[:0].copy()
         blocks = [np.ascontiguousarray(owned[s]) for s in self._send]
-        return np.concatenate(self._alltoallv(blocks))
+        return np.concatenate(self._alltoallv(blocks, self._recv_counts))
 
     def exchange_columns(self, columns: list[npt.NDArray[np.float64]]
                          ) -> npt.NDArray[np.float64]:
@@ -153,4 +159,4 @@ class SpatialHalo:
             return np.empty((0, width))
         blocks = [np.concatenate([c[s] for c in columns], axis=1) if s.size else
                   np.empty((0, width)) for s in self._send]
-        return np.concatenate(self._alltoallv(blocks))
+        return np.concatenate(self._alltoallv(blocks, self._recv_counts))
