@@ -15,7 +15,13 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from hybrid_fx.threads import chunk, threads_for
+
 _BITS = 21
+#: Particles per thread below which the pair search runs on one thread.
+MIN_PARTICLES_PER_THREAD = 20_000
+#: Most threads of the sort by first index (each holds two counts per particle).
+MAX_SORT_RUNS = 4
 _OFFSET = 1 << (_BITS - 1)
 
 
@@ -38,15 +44,8 @@ def _cell_keys(x: npt.NDArray[np.float64], size: float) -> npt.NDArray[np.int64]
 
 
 @numba.njit(cache=True)
-def _pairs(x, cutoff, n_owned, capacity):
-    """Pairs closer than cutoff, cell by cell; returns (i, j, count) or count > capacity.
-
-    Particles are sorted by cell key (z in the lowest bits), so the three cells of one
-    (x, y) column around a cell hold one contiguous run of the sorted particles: nine runs
-    per cell. Their start moves forward monotonically as the cells are walked in key order,
-    so nine pointers find them without a search. A pair is taken from its lower sorted
-    position only.
-    """
+def _sorted_by_cell(x, cutoff):
+    """Particles sorted by cell key: (sorted keys, order, sorted positions); local."""
     n = x.shape[0]
     keys = _cell_keys(x, cutoff)
     order = np.argsort(keys)
@@ -55,10 +54,21 @@ def _pairs(x, cutoff, n_owned, capacity):
     for a in range(n):
         for d in range(3):
             xs[a, d] = x[order[a], d]
-    c2 = cutoff * cutoff
-    out_i = np.empty(capacity, np.int32)
-    out_j = np.empty(capacity, np.int32)
-    m = 0
+    return sk, order, xs
+
+
+@numba.njit(cache=True)
+def _pairs_from(a_start, a_end, sk, order, xs, c2, n_owned, out_i, out_j, base, capacity):
+    """The pairs of the sorted particles [a_start, a_end) (whole cells); returns their count.
+
+    Particles are sorted by cell key (z in the lowest bits), so the three cells of one
+    (x, y) column around a cell hold one contiguous run of the sorted particles: nine runs
+    per cell. Their start moves forward monotonically as the cells are walked in key order,
+    so nine pointers find them without a search (one binary search each to begin). A pair
+    is taken from its lower sorted position only. Pairs go to out[base:], at most
+    ``capacity`` of them; the count returned may exceed it (nothing is written past).
+    """
+    n = sk.shape[0]
     column = np.empty(9, np.int64)  # key offsets of the nine (x, y) columns
     q = 0
     for dx in range(-1, 2):
@@ -66,8 +76,12 @@ def _pairs(x, cutoff, n_owned, capacity):
             column[q] = (dx << (2 * _BITS)) + (dy << _BITS)
             q += 1
     first = np.zeros(9, np.int64)  # per column: the first sorted particle not below it
-    a0 = 0
-    while a0 < n:
+    if a_start < a_end:
+        for q in range(9):
+            first[q] = np.searchsorted(sk, sk[a_start] + column[q] - 1)
+    m = 0
+    a0 = a_start
+    while a0 < a_end:
         k = sk[a0]
         a1 = a0 + 1
         while a1 < n and sk[a1] == k:
@@ -93,39 +107,89 @@ def _pairs(x, cutoff, n_owned, capacity):
                         r2 += s * s
                     if r2 < c2:
                         if m < capacity:
-                            out_i[m] = min(i, j)
-                            out_j[m] = max(i, j)
+                            out_i[base + m] = min(i, j)
+                            out_j[base + m] = max(i, j)
                         m += 1
         a0 = a1
-    return out_i, out_j, m
+    return m
 
 
-@numba.njit(cache=True)
-def _by_first_index(pi, pj, n):
+@numba.njit(cache=True, parallel=True)
+def _pairs(x, cutoff, n_owned, capacity, chunks):
+    """Pairs closer than cutoff, cell by cell; returns (i, j, count) or count > capacity.
+
+    The sorted particles are cut into ``chunks`` runs of whole cells, one per thread, each
+    finding its pairs into its own share of the output; the shares are joined in order, so
+    the list is the one a single pass makes, whatever the thread count.
+    """
+    n = x.shape[0]
+    sk, order, xs = _sorted_by_cell(x, cutoff)
+    starts = np.empty(chunks + 1, np.int64)
+    for t in range(chunks + 1):
+        a = n * t // chunks
+        while 0 < a < n and sk[a] == sk[a - 1]:
+            a += 1  # a cell is never split
+        starts[t] = max(a, starts[t - 1]) if t > 0 else 0
+    share = capacity // chunks + 1
+    out_i = np.empty(share * chunks, np.int32)
+    out_j = np.empty(share * chunks, np.int32)
+    counts = np.zeros(chunks, np.int64)
+    for t in numba.prange(chunks):
+        counts[t] = _pairs_from(starts[t], starts[t + 1], sk, order, xs, cutoff * cutoff,
+                                n_owned, out_i, out_j, t * share, share)
+    m = 0
+    for t in range(chunks):
+        m += counts[t]
+    if counts.max() > share:
+        return out_i[:0], out_j[:0], max(m, chunks * counts.max() + 1)
+    pi = np.empty(m, np.int32)
+    pj = np.empty(m, np.int32)
+    k = 0
+    for t in range(chunks):
+        c = counts[t]
+        pi[k:k + c] = out_i[t * share:t * share + c]
+        pj[k:k + c] = out_j[t * share:t * share + c]
+        k += c
+    return pi, pj, m
+
+
+@numba.njit(cache=True, parallel=True)
+def _by_first_index(pi, pj, n, chunks):
     """The pairs reordered by i (a stable counting sort: j keeps its cell order); local.
 
     The pair kernels then walk particle i's data in memory order and j's within a band,
-    instead of jumping across all particles cell by cell: 1.6x faster pair forces.
+    instead of jumping across all particles cell by cell: 1.6x faster pair forces. Each of
+    ``chunks`` threads counts and places its own run of the pairs; a pair's place is the
+    one the serial sort gives it (runs are placed in order within each i).
     """
-    start = np.zeros(n + 1, np.int64)
-    for p in range(pi.shape[0]):
-        start[pi[p] + 1] += 1
+    m = pi.shape[0]
+    count = np.zeros((chunks, n), np.int64)
+    for t in numba.prange(chunks):
+        lo, hi = chunk(m, t, chunks)
+        for p in range(lo, hi):
+            count[t, pi[p]] += 1
+    place = np.empty((chunks, n), np.int64)
+    s = 0
     for i in range(n):
-        start[i + 1] += start[i]
+        for t in range(chunks):
+            place[t, i] = s
+            s += count[t, i]
     oi = np.empty_like(pi)
     oj = np.empty_like(pj)
-    for p in range(pi.shape[0]):
-        q = start[pi[p]]
-        oi[q] = pi[p]
-        oj[q] = pj[p]
-        start[pi[p]] = q + 1
+    for t in numba.prange(chunks):
+        lo, hi = chunk(m, t, chunks)
+        for p in range(lo, hi):
+            q = place[t, pi[p]]
+            oi[q] = pi[p]
+            oj[q] = pj[p]
+            place[t, pi[p]] = q + 1
     return oi, oj
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def _reference_rest(pi, pj, kind, key, ref_keys, ref_rest):
     r0 = np.zeros(pi.shape[0])
-    for p in range(pi.shape[0]):
+    for p in numba.prange(pi.shape[0]):
         i, j = pi[p], pj[p]
         if kind[i] == kind[j]:
             continue
@@ -162,10 +226,12 @@ def neighbour_pairs(
         raise ValueError(f"cutoff must be positive, got {cutoff}")
     x = np.ascontiguousarray(x, dtype=np.float64)
     capacity = 16 * x.shape[0] + 16
+    chunks = threads_for(x.shape[0], MIN_PARTICLES_PER_THREAD)
     while True:
-        pi, pj, m = _pairs(x, cutoff, num_owned, capacity)
-        if m <= capacity:
+        pi, pj, m = _pairs(x, cutoff, num_owned, capacity, chunks)
+        if pi.shape[0] == m:
             break
-        capacity = m  # compressed debris: more pairs than guessed, count is now exact
-    pi, pj = _by_first_index(pi[:m], pj[:m], x.shape[0])
+        capacity = m  # compressed debris: more pairs than guessed; enough for any share now
+    # (at most a few runs: each holds a count per particle)
+    pi, pj = _by_first_index(pi, pj, x.shape[0], min(chunks, MAX_SORT_RUNS))
     return pi, pj, _reference_rest(pi, pj, kind, key, ref_keys, ref_rest)

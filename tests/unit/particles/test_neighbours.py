@@ -42,3 +42,27 @@ def test_pairs_across_cell_faces_edges_and_corners():
     x = x + np.random.default_rng(8).uniform(-0.04, 0.04, size=x.shape)
     pi, pj, _ = pairs_of(x, 0.1, len(x))
     assert set(zip(pi.tolist(), pj.tolist(), strict=True)) == cKDTree(x).query_pairs(0.1)
+
+
+def test_the_list_is_the_same_in_one_run_or_split_into_thread_runs():
+    # Given clustered points (runs of unequal cells), When the pair search and the sort by
+    # first index run as one run and as three (the threads' runs), and with an output guess
+    # too small for any run, Then the lists are the same, pair for pair and in order.
+    from hybrid_fx.particles.neighbours import _by_first_index, _pairs
+
+    rng = np.random.default_rng(11)
+    x = np.ascontiguousarray(np.concatenate([rng.normal(scale=0.05, size=(900, 3)),
+                                             rng.uniform(-0.6, 0.6, size=(600, 3))]))
+    n = x.shape[0]
+    one = _pairs(x, 0.08, 1300, 200 * n, 1)
+    three = _pairs(x, 0.08, 1300, 200 * n, 3)
+    assert one[2] == three[2] == one[0].size > 50 * n
+    assert np.array_equal(one[0], three[0]) and np.array_equal(one[1], three[1])
+    short = _pairs(x, 0.08, 1300, 100, 3)  # the guess overflows: a count to retry with
+    assert short[0].size == 0 and short[2] > one[2]
+    retried = _pairs(x, 0.08, 1300, short[2], 3)
+    assert np.array_equal(retried[0], one[0]) and np.array_equal(retried[1], one[1])
+    sorted_one = _by_first_index(one[0], one[1], n, 1)
+    sorted_three = _by_first_index(one[0], one[1], n, 3)
+    assert all(np.array_equal(a, b) for a, b in zip(sorted_one, sorted_three, strict=True))
+    assert np.all(np.diff(sorted_one[0]) >= 0)
