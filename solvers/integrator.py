@@ -189,10 +189,10 @@ class Integrator:
         state (so a run restarted from a frame takes the steps the unbroken run took).
         """
         m = self.model
-        pending, viscous = m.step_bounds.pending, m.viscous
-        m.step_bounds.pending = StepBounds()
-        rates = m.rates(self.time, self.state())
-        m.step_bounds.pending, m.viscous = pending, viscous
+        viscous = m.viscous
+        with m.step_bounds.set_aside():
+            rates = m.rates(self.time, self.state())
+        m.viscous = viscous
         return rates
 
     def restore(self, y: npt.NDArray[np.float64], *, time: float, steps: int,
@@ -214,18 +214,16 @@ class Integrator:
             self._binned.rows = None
             self.bins.first_step = steps
             if evaluated is not None:
-                pending = self.model.step_bounds.pending
                 state = np.array(evaluated, dtype=np.float64)
-                self.bins.start(time, state)
+                with self.model.step_bounds.set_aside():
+                    self.bins.start(time, state)
                 self._binned.evaluated = state
-                self.model.step_bounds.pending = pending
             return
         if self.scheme == "kdk" and evaluated is not None:
-            pending = self.model.step_bounds.pending
             state = np.array(evaluated, dtype=np.float64)
-            self._kdk.rates = self.model.rates(time, state)
+            with self.model.step_bounds.set_aside():
+                self._kdk.rates = self.model.rates(time, state)
             self._kdk.evaluated = state
-            self.model.step_bounds.pending = pending
 
     def _bounds(self) -> StepBounds:
         b = self.model.step_bounds.take(self.model.comm)

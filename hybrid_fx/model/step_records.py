@@ -10,6 +10,8 @@ the integrator takes them, and gives the per-particle steps that step bins plan 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -116,6 +118,19 @@ class ParticleStepBounds:
             # evaluations of its terms).
             travel = np.where(speed > 0.0, 0.5 * self.skin / speed, np.inf)
         return np.minimum(policy.particle_steps(wave, rate), travel)
+
+    @contextmanager
+    def set_aside(self) -> Iterator[None]:
+        """Discard the bounds of the evaluations inside the block, keep those pending.
+
+        For evaluations that must not choose a step: output, checks, a restart's (a step
+        depends only on the evaluations of the steps themselves).
+        """
+        pending, self.pending = self.pending, StepBounds()
+        try:
+            yield
+        finally:
+            self.pending = pending
 
     def take(self, comm: MPI.Comm) -> StepBounds:
         """Global bounds found since the last call, and reset them; collective."""

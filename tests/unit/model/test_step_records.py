@@ -71,3 +71,22 @@ def test_the_inputs_are_there_only_after_an_evaluation():
     part = ParticleStepBounds(np.full(3, 0.03), np.full(3, 2.7), skin=SKIN)
     with pytest.raises(AssertionError, match="no evaluation yet"):
         _ = part.inputs
+
+
+def test_bounds_found_inside_set_aside_are_discarded_and_the_pending_ones_kept():
+    # Given one evaluation's bounds pending, When another (with a shorter wave bound) is
+    # recorded inside set_aside, Then the pending bounds are exactly the first evaluation's
+    # (the second tightened neither them nor a copy of them), and one after it counts.
+    rng = np.random.default_rng(9)
+    n = 20
+    part = ParticleStepBounds(np.full(n, 0.03), np.full(n, 2.7), skin=SKIN)
+    first = inputs(n, rng)
+    part.record(first, vmax2=1.0)
+    before = part.pending.as_array().copy()
+    faster = first._replace(closing=first.closing + 5.0)  # a much shorter wave bound
+    with part.set_aside():
+        part.record(faster, vmax2=4.0)
+        assert part.pending.wave < before[0]
+    np.testing.assert_array_equal(part.pending.as_array(), before)
+    part.record(faster, vmax2=4.0)
+    assert part.pending.wave < before[0]
