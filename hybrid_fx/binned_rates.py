@@ -17,12 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-from mpi4py import MPI
 
-from hybrid_fx.diagnostics import NumericalBlowUp
 from hybrid_fx.kick_viscosity import ViscousRecord
-from hybrid_fx.model import BLOCK, KERNEL_BETA, X_MIN, EvaluationInputs, ParticleModel
-from hybrid_fx.particles import deformation, kernels, state
+from hybrid_fx.model import BLOCK, X_MIN, EvaluationInputs, ParticleModel
+from hybrid_fx.particles import kernels, state
 from hybrid_fx.threads import zeros
 
 
@@ -99,7 +97,7 @@ class BinnedRates:
                 ) -> tuple[npt.NDArray[np.float64], ...]:
         """The per-bin force passes, rows (top + 1, n, 7), and the step-bound sums."""
         model = self.model
-        n, nb, d = model.size_local, model.nbr, model.dissipation
+        n, nb = model.size_local, model.nbr
         nl = ev.xl.shape[0]
         closing, damping, touching = (np.zeros(nl) for _ in range(3))
         in_pass = np.zeros(nl)  # the kernel's damping, split over passes: summed below instead
@@ -115,17 +113,8 @@ class BinnedRates:
                 continue
             force = zeros((nl, 3))
             diss, heat = np.zeros(nl), np.zeros(nl)
-            kernels.pair_forces(nb.pi, nb.pj, nb.r0, ev.xl, ev.vl, ev.rho0_l, ev.h_l,
-                                ev.nhat_l, KERNEL_BETA, ev.a_l, ev.a_ref_l, ev.mass_l, ev.c_l,
-                                ev.th_l, ev.cv_l, d.linear, d.quadratic, d.conduction,
-                                nb.kernel_reach, force, diss, heat, closing,
-                                in_pass, visc_coef, touching,
-                                stiffening=model.density_model.contact_stiffening, level=level_l,
-                                pass_level=k)
-            if model.density_model.stencil is not None:
-                assert ev.g_l is not None and ev.q_l is not None and ev.spring_l is not None
-                deformation.bond_forces(model.density_model.bonds, ev.xl, nb.x0, ev.g_l, ev.q_l,
-                                        ev.spring_l, force, level=level_l, pass_level=k)
+            model.particle_passes(ev, force, diss, heat, closing, in_pass, visc_coef, touching,
+                                  level=level_l, pass_level=k)
             if element_forces:
                 force[:n] += element_forces[k]
             state.pack_rates(ev.v, force, diss, heat, model.particles.mass, model.cv,
@@ -164,13 +153,9 @@ class BinnedRates:
             v=(y[:, 3:6] / mass[:, None] if el.rate_dependent else None),
             due=el.level <= top, step_weight=np.ldexp(1.0, el.level - step_level),
             by_level=top, occupied=occupied)
-        bad = model.comm.allreduce(el.first_non_finite(), op=MPI.MAX)
-        if bad:
-            raise NumericalBlowUp(f"non-finite {bad} at t = {t:.6g} us")
+        model.check_elements(t)
         new = el.updated_forces_by_level
         for k in range(top + 1):
             state.add_force_change(rows[k], new[k], self.element_force_levels[k])
         self.element_force_levels = new
-        out = y.copy()
-        out[:, 6] *= 1.0 + released / (mass * model.cv * model.fields.temperature)
-        return out
+        return model.released_to_entropy(y, released)

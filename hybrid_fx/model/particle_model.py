@@ -208,27 +208,19 @@ class ParticleModel:
               out: npt.NDArray[np.float64] | None = None) -> npt.NDArray[np.float64]:
         """d/dt of the blocked state (n, 7), written into ``out`` if given; collective on comm.
 
-        Also tightens :attr:`bounds` with this state's step bounds.
+        Also records this state's step bounds (:attr:`step_bounds`).
 
         Raises:
             NumericalBlowUp: If a position, momentum, entropy or derived field is not finite
                 (raised on every rank, from a collective check).
         """
         ev, _ = self.evaluation_inputs(t, y)
-        n, nb, d = self.size_local, self.nbr, self.dissipation
+        n = self.size_local
         nl = ev.xl.shape[0]
         force = zeros((nl, 3))
         diss, heat, closing, damping, touching = (np.zeros(nl) for _ in range(5))
-        visc_coef = np.empty(nb.pi.shape[0])  # (every pair's is written)
-        kernels.pair_forces(nb.pi, nb.pj, nb.r0, ev.xl, ev.vl, ev.rho0_l, ev.h_l, ev.nhat_l,
-                            KERNEL_BETA, ev.a_l, ev.a_ref_l, ev.mass_l, ev.c_l, ev.th_l, ev.cv_l,
-                            d.linear, d.quadratic, d.conduction, nb.kernel_reach, force, diss,
-                            heat, closing, damping, visc_coef, touching,
-                            viscous_force=self.viscosity_update == "rates",
-                            stiffening=self.density_model.contact_stiffening)
-        if self.density_model.stencil is not None:
-            deformation.bond_forces(self.density_model.bonds, ev.xl, nb.x0, ev.g_l, ev.q_l,
-                                    ev.spring_l, force)
+        visc_coef = np.empty(self.nbr.pi.shape[0])  # (every pair's is written)
+        self.particle_passes(ev, force, diss, heat, closing, damping, visc_coef, touching)
         if self.elements is not None:
             self.element_force = self.elements.forces(ev.x)
             force[:n] += self.element_force
@@ -243,6 +235,30 @@ class ParticleModel:
                          X_MIN, out, theta_s)
         self.viscous = ViscousRecord(visc_coef, ev.vl, diss[:n], theta_s, damping[:n])
         return out
+
+    def particle_passes(self, ev: EvaluationInputs, force: npt.NDArray[np.float64],
+                        diss: npt.NDArray[np.float64], heat: npt.NDArray[np.float64],
+                        closing: npt.NDArray[np.float64], damping: npt.NDArray[np.float64],
+                        visc_coef: npt.NDArray[np.float64], touching: npt.NDArray[np.float64],
+                        *, level: npt.NDArray[np.int64] | None = None, pass_level: int = -1
+                        ) -> None:
+        """The pair and bond force passes of an evaluation, added to the given sums; local.
+
+        As :func:`hybrid_fx.particles.kernels.pair_forces` (every pair's terms, or with
+        ``level`` those of bin ``pass_level`` only) and then the stencil's bonds
+        (:func:`hybrid_fx.particles.deformation.bond_forces`), on ``ev``'s local arrays.
+        """
+        nb, d = self.nbr, self.dissipation
+        kernels.pair_forces(nb.pi, nb.pj, nb.r0, ev.xl, ev.vl, ev.rho0_l, ev.h_l, ev.nhat_l,
+                            KERNEL_BETA, ev.a_l, ev.a_ref_l, ev.mass_l, ev.c_l, ev.th_l, ev.cv_l,
+                            d.linear, d.quadratic, d.conduction, nb.kernel_reach, force, diss,
+                            heat, closing, damping, visc_coef, touching,
+                            viscous_force=self.viscosity_update == "rates",
+                            stiffening=self.density_model.contact_stiffening, level=level,
+                            pass_level=pass_level)
+        if self.density_model.stencil is not None:
+            deformation.bond_forces(self.density_model.bonds, ev.xl, nb.x0, ev.g_l, ev.q_l,
+                                    ev.spring_l, force, level=level, pass_level=pass_level)
 
     def evaluation_inputs(self, t: float, y: npt.NDArray[np.float64],
                           extra: tuple[npt.NDArray[np.float64], ...] = ()
@@ -371,18 +387,34 @@ class ParticleModel:
             np.ascontiguousarray(y[:, :3]), self.fields.temperature, dt,
             v=(y[:, 3:6] / self.particles.mass[:, None] if self.elements.rate_dependent
                else None))
-        bad = self.comm.allreduce(self.elements.first_non_finite(), op=MPI.MAX)
-        if bad:
-            raise NumericalBlowUp(f"non-finite {bad} at t = {t:.6g} us")
+        self.check_elements(t)
         if rates is not None and self.element_force is not None:
             new = self.elements.updated_forces
             state.add_force_change(rates, new, self.element_force)
             self.element_force = new
-        m = self.particles.mass
-        theta = self.fields.temperature
+        return self.released_to_entropy(y, released)
+
+    def check_elements(self, t: float) -> None:
+        """Stop where an element's internal state is not finite; collective.
+
+        Raises:
+            NumericalBlowUp: On every rank, naming the quantity, the element and ``t`` [us].
+        """
+        assert self.elements is not None
+        bad = self.comm.allreduce(self.elements.first_non_finite(), op=MPI.MAX)
+        if bad:
+            raise NumericalBlowUp(f"non-finite {bad} at t = {t:.6g} us")
+
+    def released_to_entropy(self, y: npt.NDArray[np.float64],
+                            released: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """State y with each particle's released element energy [Mbar cm3] in its X; local.
+
+        X' = X (1 + de / (c_v theta)), the exact credit (:meth:`after_step`), theta from the
+        last evaluation.
+        """
+        assert self.fields is not None
         out = y.copy()
-        # X' = X (1 + de / (c_v theta)): the exact credit in the entropy variable.
-        out[:, 6] *= 1.0 + released / (m * self.cv * theta)
+        out[:, 6] *= 1.0 + released / (self.particles.mass * self.cv * self.fields.temperature)
         return out
 
     def extremes(self, y: npt.NDArray[np.float64]) -> str:
