@@ -26,29 +26,30 @@ from hybrid_fx.particles.neighbours import _BITS, _cell_keys
 
 
 @numba.njit(cache=True)
+def _touches(key, bins):
+    """Whether one of the 27 bins around ``key`` (itself included) is in sorted ``bins``."""
+    hi = (1 << _BITS) - 1
+    cx, cy, cz = (key >> (2 * _BITS)) & hi, (key >> _BITS) & hi, key & hi
+    for nx in range(max(cx - 1, 0), min(cx + 1, hi) + 1):
+        for ny in range(max(cy - 1, 0), min(cy + 1, hi) + 1):
+            for nz in range(max(cz - 1, 0), min(cz + 1, hi) + 1):
+                near = (nx << (2 * _BITS)) | (ny << _BITS) | nz
+                p = np.searchsorted(bins, near)
+                if p < bins.shape[0] and bins[p] == near:
+                    return True
+    return False
+
+
+@numba.njit(cache=True)
 def _near_bins(keys, bins):
     """Which bin keys have one of their 27 neighbour bins (themselves included) in ``bins``.
 
     ``bins`` sorted; a neighbour off the key grid's range is none. Local, compiled: one
     binary search per neighbour.
     """
-    hi = (1 << _BITS) - 1
     out = np.zeros(keys.shape[0], np.bool_)
     for a in range(keys.shape[0]):
-        k = keys[a]
-        cx, cy, cz = (k >> (2 * _BITS)) & hi, (k >> _BITS) & hi, k & hi
-        for nx in range(max(cx - 1, 0), min(cx + 1, hi) + 1):
-            for ny in range(max(cy - 1, 0), min(cy + 1, hi) + 1):
-                for nz in range(max(cz - 1, 0), min(cz + 1, hi) + 1):
-                    key = (nx << (2 * _BITS)) | (ny << _BITS) | nz
-                    p = np.searchsorted(bins, key)
-                    if p < bins.shape[0] and bins[p] == key:
-                        out[a] = True
-                        break
-                if out[a]:
-                    break
-            if out[a]:
-                break
+        out[a] = _touches(keys[a], bins)
     return out
 
 

@@ -55,7 +55,7 @@ class Simulation:
                 "density max(eq 4, rho0/det F of the reference bonds) + contact eq 5",
             "affine_corrected":
                 "density eq 4 corrected to rho0/det F under affine strain + contact eq 5",
-        }[self.model.density]
+        }[self.model.density_model.form]
         if self.model.density_model.contact_stiffening > 0:
             density += f", eq 5 stiffened (gamma = {self.model.density_model.contact_stiffening:g})"
         terms = [density, "particle pressure forces dU0/dc", *eos]

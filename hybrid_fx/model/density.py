@@ -10,7 +10,7 @@ the pairs and the stencil's term:
   (:mod:`hybrid_fx.particles.stencil_density`).
 
 What the pair and bond force passes need of the stencil goes to the halo with the EOS
-results (:meth:`ParticleDensity.halo_factors`).
+results (:meth:`hybrid_fx.particles.stencil_density.StencilTerms.factors`).
 """
 
 from __future__ import annotations
@@ -104,13 +104,3 @@ class ParticleDensity:
                                       rho0_local=rho0_l)
         self.stencil_count = terms.count
         return Density(terms.rho_ref + rho_contact[:n], terms)
-
-    @staticmethod
-    def halo_factors(density: Density, a: npt.NDArray[np.float64]
-                     ) -> tuple[npt.NDArray[np.float64], ...]:
-        """The owned columns the force passes read of the density, given a = m P / rho^2.
-
-        (a_ref, q, G, spring) of :meth:`StencilTerms.factors` for the stencil forms (0 where
-        the stencil term does not count), nothing for eq 4 alone.
-        """
-        return () if density.stencil is None else density.stencil.factors(a)

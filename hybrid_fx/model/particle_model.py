@@ -72,7 +72,6 @@ class ParticleModel:
                              f"got {viscosity_update!r}")
         #: The reference density (eqs 4 and 5, and the stencil's term).
         self.density_model = ParticleDensity(density, contact_stiffening=contact_stiffening)
-        self.density = density
         self.viscosity_update = viscosity_update
         #: The first non-finite derived field seen (text for the blow-up diagnosis), or "".
         self.first_bad_field = ""
@@ -290,7 +289,7 @@ class ParticleModel:
             # The bond terms' factors a_ref, q_i, G_i and the fade's spring (0 where the
             # stencil term does not count), to the halo with a, c and theta.
             a_l, c_l, th_l, a_ref_l, q_l, g_l, spring_l, *extra_l = nb.local_columns(
-                (a, c, theta, *ParticleDensity.halo_factors(dens, a), *extra))
+                (a, c, theta, *dens.stencil.factors(a), *extra))
         else:
             a_l, c_l, th_l, *extra_l = nb.local_columns((a, c, theta, *extra))
             a_ref_l = a_l
