@@ -3,11 +3,11 @@
 A :class:`Neighbourhood` keeps, for one rank, the static columns of its owned particles and
 of the halo copies it holds of other ranks' particles (the spatial halo of
 :mod:`hybrid_fx.halo`), and the pairs closer than the kernel reach plus a Verlet skin. It
-rebuilds both when two particles may have moved more than the skin relative to each other
-since the last build (decided together by all ranks). That bound is the smaller of twice the
-largest displacement and the span of all displacements: a projectile flying at a plate at
-rest is rebuilt half as often as the largest displacement alone would ask. Local arrays are
-owned rows first, then halo rows.
+rebuilds both when two particles near each other may have moved more than the skin relative
+to each other since the last build (decided together by all ranks, from the per-bin boxes of
+:mod:`hybrid_fx.local_motion`: a debris cloud spreading into vacuum moves its particles far
+from one another but hardly from their neighbours). The same boxes give the skin travel
+bound on the step. Local arrays are owned rows first, then halo rows.
 
 Collective methods are marked; the arrays themselves are local.
 """
@@ -21,12 +21,16 @@ import numpy.typing as npt
 from mpi4py import MPI
 
 from hybrid_fx.halo import SpatialHalo
-from hybrid_fx.particles import state
+from hybrid_fx.local_motion import LocalMotion, MotionSpans
 from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.particles.neighbours import neighbour_pairs
 
 #: Verlet skin as a fraction of the kernel reach.
 SKIN_FRACTION = 0.25
+#: Side of the bins of the relative-motion test as a multiple of the kernel reach: pairs
+#: farther apart than it are bounded by the global velocity box, which then allows a step
+#: (reach + skin / 2) / far speed instead of (skin / 2) / near speed.
+MOTION_BIN_FACTOR = 2.0
 
 
 class Neighbourhood:
@@ -54,6 +58,10 @@ class Neighbourhood:
         #: rebuilt [cm].
         self.skin = SKIN_FRACTION * self.kernel_reach
         self.halo = SpatialHalo(comm, reach=self.kernel_reach + self.skin)
+        self.motion = LocalMotion(comm, width=MOTION_BIN_FACTOR * self.kernel_reach)
+        #: The skin travel bound [us] at the last :meth:`update` given velocities: no two
+        #: particles close by more than half the skin within a step of that length.
+        self.travel_step = np.inf
         self._x_built: npt.NDArray[np.float64] | None = None
         self.need_pairs = True
         self.rebuilds = 0
@@ -75,22 +83,39 @@ class Neighbourhood:
         """Force a rebuild at the next :meth:`update` (e.g. after the radii changed)."""
         self._x_built = None
 
-    def update(self, x: npt.NDArray[np.float64]) -> bool:
+    def update(self, x: npt.NDArray[np.float64],
+               v: npt.NDArray[np.float64] | None = None) -> bool:
         """Rebuild the halo and mark the pairs stale if a particle moved too far; collective.
+
+        Args:
+            x: Owned positions (n, 3) [cm].
+            v: Owned velocities (n, 3) [cm/us]; given, :attr:`travel_step` is set from them.
 
         Returns:
             Whether it rebuilt.
         """
-        if self._x_built is not None:
-            # The lists hold every pair within reach while no two particles have moved
-            # apart or together by more than the skin since they were built.
-            local, extent = np.empty(7), np.empty(7)
-            state.displacement_extent(x, self._x_built, local)
-            self.comm.Allreduce(local, extent, op=MPI.MAX)
-            if not state.relative_displacement_bound(extent) > self.skin:
-                return False
+        d = x - self._x_built if self._x_built is not None else np.zeros_like(x)
+        spans = self.motion.spans(x, d, v if v is not None else np.zeros_like(x))
+        if v is not None:
+            self.travel_step = self.travel_bound(spans)
+        # The lists hold every pair within reach while no two particles within reach of
+        # each other have moved apart or together by more than the skin since the build.
+        if self._x_built is not None and not spans.displacement > self.skin:
+            return False
         self._rebuild(x)
         return True
+
+    def travel_bound(self, spans: MotionSpans) -> float:
+        """The longest step [us] in which no pair closes to deeper than skin/2 inside reach.
+
+        Pairs within the motion bins' width close by at most their near speed times the
+        step, which is held to half the skin (as a body meeting one at rest was before);
+        pairs farther apart must close by the width less the reach plus half the skin.
+        """
+        near = 0.5 * self.skin / spans.near_speed if spans.near_speed > 0.0 else np.inf
+        far_gap = self.motion.width - self.kernel_reach + 0.5 * self.skin
+        far = far_gap / spans.far_speed if spans.far_speed > 0.0 else np.inf
+        return float(min(near, far))
 
     def _rebuild(self, x: npt.NDArray[np.float64]) -> None:
         ps, h = self.particles, self.halo

@@ -49,7 +49,7 @@ class EvaluationInputs:
 
     Attributes:
         x, v: Owned positions [cm] and velocities [cm/us] (n, 3).
-        vmax2: Largest owned speed squared [cm2/us2].
+        travel: The skin travel bound at these positions and velocities [us] (global).
         xl, vl: Local positions and velocities.
         mass_l, rho0_l, h_l, nhat_l, cv_l: Local masses [g], reference densities [g/cm3],
             kernel radii [cm], expected reference bonds [-] and specific heats
@@ -67,7 +67,7 @@ class EvaluationInputs:
 
     x: npt.NDArray[np.float64]
     v: npt.NDArray[np.float64]
-    vmax2: float
+    travel: float
     xl: npt.NDArray[np.float64]
     vl: npt.NDArray[np.float64]
     mass_l: npt.NDArray[np.float64]

@@ -272,10 +272,10 @@ class ParticleModel:
         x = np.ascontiguousarray(y[:, :3])
         m = self.particles.mass
         v = np.empty((n, 3))
-        vmax2 = state.velocities(y, m, v)
+        state.velocities(y, m, v)
         diagnostics.check_finite(self.comm, t, y, self.particles, last_x=self._last_x,
                                  first_bad_field=self.first_bad_field)
-        nb.update(x)
+        nb.update(x, v)
         xl, vl = nb.local_columns((x, v))
         if nb.need_pairs:
             self._pairs(xl)
@@ -294,12 +294,12 @@ class ParticleModel:
             a_l, c_l, th_l, *extra_l = nb.local_columns((a, c, theta, *extra))
             a_ref_l = a_l
         self.fields = Fields(rho_o, p, theta, c, u)
-        return EvaluationInputs(x=x, v=v, vmax2=vmax2, xl=xl, vl=vl, mass_l=mass_l, rho0_l=rho0_l,
-                       h_l=h_l, nhat_l=nhat_l, cv_l=cv_l, a_l=a_l, a_ref_l=a_ref_l, c_l=c_l,
-                       th_l=th_l, g_l=g_l, q_l=q_l, spring_l=spring_l, rho=rho_o, c=c,
-                       theta=theta, pressure=p,
-                       stencil_active=None if dens.stencil is None else dens.stencil.active,
-                       rebuilds=nb.rebuilds), list(extra_l)
+        return EvaluationInputs(
+            x=x, v=v, travel=nb.travel_step, xl=xl, vl=vl, mass_l=mass_l, rho0_l=rho0_l,
+            h_l=h_l, nhat_l=nhat_l, cv_l=cv_l, a_l=a_l, a_ref_l=a_ref_l, c_l=c_l, th_l=th_l,
+            g_l=g_l, q_l=q_l, spring_l=spring_l, rho=rho_o, c=c, theta=theta, pressure=p,
+            stencil_active=None if dens.stencil is None else dens.stencil.active,
+            rebuilds=nb.rebuilds), list(extra_l)
 
     def record_bounds(self, ev: EvaluationInputs, closing: npt.NDArray[np.float64],
                       damping: npt.NDArray[np.float64], touching: npt.NDArray[np.float64]
@@ -312,7 +312,7 @@ class ParticleModel:
             # stretch), whether or not a pair is compressed.
             touching[:n] = np.maximum(touching[:n], ev.stencil_active)
         self.step_bounds.record(BoundInputs(closing[:n], damping[:n], touching[:n], rho_o, c,
-                                            ev.v), vmax2=ev.vmax2)
+                                            ev.v), travel=ev.travel)
         self._last_x = ev.x
         self.evaluations += 1
 

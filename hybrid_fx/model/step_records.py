@@ -75,11 +75,14 @@ class ParticleStepBounds:
         assert self._inputs is not None, "no evaluation yet"
         return self._inputs
 
-    def record(self, inputs: BoundInputs, *, vmax2: float) -> None:
-        """One evaluation's bounds; ``vmax2`` the largest owned speed squared [cm2/us2]."""
+    def record(self, inputs: BoundInputs, *, travel: float) -> None:
+        """One evaluation's bounds; ``travel`` its skin travel bound [us] (global).
+
+        The travel bound is the neighbourhood's (:meth:`Neighbourhood.travel_bound`): it
+        needs the relative motion of nearby particles on every rank.
+        """
         self._inputs = inputs
         self.particle_bounds(inputs, self.wave, self.rate)
-        travel = 0.5 * self.skin / np.sqrt(vmax2) if vmax2 > 0.0 else np.inf
         self.pending.tighten(wave=float(self.wave.min(initial=np.inf)),
                              rate=float(self.rate.min(initial=np.inf)), travel=travel)
 

@@ -101,9 +101,12 @@ def test_default_demo_agrees_across_ranks_and_forms_a_debris_cloud(tmp_path):
     # failed elements; with eq 4 alone 4.6e-6 apart; 2026-12-17: 892 and 890 steps, errors
     # 1.266e-3 and 1.259e-3, final energies 6.9e-6 apart, 727 and 726 failed). The energy
     # differs by the integration error's share of the two step sequences, not by round-off
-    # in the sums: 1e-6 would need the runs to take the same steps.
+    # in the sums: 1e-6 would need the runs to take the same steps. 2026-12-20, with the
+    # local skin travel bound and rebuild test (fewer, longer steps): 519 and 517 steps,
+    # errors 1.949e-3 and 1.900e-3, final energies 4.9e-5 apart (relative), which is the
+    # errors' own difference; 719 and 720 failed.
     assert s2["energy_rel_error"] == pytest.approx(s1["energy_rel_error"], rel=0.1)
-    assert s2["energy_final"] == pytest.approx(s1["energy_final"], rel=3e-5)
+    assert s2["energy_final"] == pytest.approx(s1["energy_final"], rel=1e-4)
     assert s2["failed_elements"] == pytest.approx(s1["failed_elements"], rel=0.01)
     for s in (s1, s2):  # every failure counted once, by body and cause, on any rank count
         by_cause = s["failed_elements_by_cause"]

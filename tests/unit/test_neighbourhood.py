@@ -1,6 +1,7 @@
 """The neighbour lists stay complete between rebuilds (serially and under mpirun)."""
 
 import numpy as np
+import pytest
 from mpi4py import MPI
 from scipy.spatial import cKDTree
 
@@ -48,3 +49,56 @@ def test_lists_hold_every_pair_within_reach_while_bodies_fly_together_and_collid
         moved = comm.allreduce(moved, op=MPI.MAX)
         kept_past_half_skin |= nb.rebuilds == built_before and moved > 0.5 * nb.skin
     assert kept_past_half_skin
+
+
+def test_lists_are_kept_while_only_distant_particles_move_apart():
+    # Given the blocks at rest, When every particle moves homologously (x -> (1 + e) x)
+    # so that the global span of the displacements passes three skins but
+    # neighbours move apart by a fraction of it, Then the lists are kept and still hold
+    # every pair within reach; and when one block then slides sideways against the other
+    # by more than the skin, they are rebuilt.
+    comm = MPI.COMM_WORLD
+    doc = plate_scene()
+    for body in doc["bodies"]:
+        body["size"] = [2.0, 2.0]  # wide against the bins (0.17 cm)
+    sim = set_up(comm, parse_scene(doc))
+    nb = sim.model.nbr
+    x0 = np.ascontiguousarray(sim.integrator.state()[:, :3])
+    nb.update(x0)
+    built = nb.rebuilds
+    e = 0.025  # neighbours (within two bins, 0.35 cm a side) move apart by under 0.016
+    x = (1 + e) * x0
+    lo, hi = np.empty(3), np.empty(3)
+    comm.Allreduce((x - x0).min(axis=0), lo, op=MPI.MIN)
+    comm.Allreduce((x - x0).max(axis=0), hi, op=MPI.MAX)
+    assert np.linalg.norm(hi - lo) > 3 * nb.skin
+    assert not nb.update(x) and nb.rebuilds == built
+    assert not comm.allreduce(len(missing_pairs(comm, nb, x)), op=MPI.MAX)
+    slid = x.copy()
+    slid[x0[:, 2] > 0.3, 0] += 1.2 * nb.skin  # the flyer (above the gap at z = 0.26)
+    assert nb.update(slid) and nb.rebuilds == built + 1
+    assert not comm.allreduce(len(missing_pairs(comm, nb, slid)), op=MPI.MAX)
+
+
+def test_the_travel_bound_is_half_the_skin_over_the_approach_of_nearby_bodies_only():
+    # Given the blocks, When the flyer approaches the target at v, Then the travel bound is
+    # half the skin over v (the bodies are within the bins' width); when both fly together
+    # it is set by nothing near, and far apart by the far gap over their closing speed.
+    comm = MPI.COMM_WORLD
+    sim = set_up(comm, parse_scene(plate_scene()))
+    nb = sim.model.nbr
+    x = np.ascontiguousarray(sim.integrator.state()[:, :3])
+    flyer = x[:, 2] > 0.26
+    v = np.zeros_like(x)
+    v[flyer, 2] = -0.5
+    nb.update(x, v)
+    assert nb.travel_step == pytest.approx(0.5 * nb.skin / 0.5, rel=1e-12)
+    v[:, 2] = -0.5
+    nb.update(x, v)
+    assert nb.travel_step == np.inf
+    apart = x.copy()
+    apart[flyer, 2] += 10 * nb.motion.width
+    v[~flyer, 2] = 0.0
+    nb.update(apart, v)
+    gap = nb.motion.width - nb.kernel_reach + 0.5 * nb.skin
+    assert nb.travel_step == pytest.approx(gap / 0.5, rel=1e-12)

@@ -26,14 +26,14 @@ def test_the_global_bounds_are_the_minima_over_particles_and_ranks():
     # Given different particles on each rank, When one evaluation is recorded and the
     # bounds taken, Then wave and rate are the minima of the per-particle bounds
     # (l / (c + 2 w) and 1 / (2 damping), l = h (rho0 / rho)^(1/3)) over all ranks, travel is
-    # half the skin over the fastest speed, and the next take starts afresh.
+    # the smallest given (the neighbourhood's), and the next take starts afresh.
     comm = MPI.COMM_WORLD
     rng = np.random.default_rng(11 + comm.rank)
     n = 40 + 7 * comm.rank
     h, rho0 = rng.uniform(0.02, 0.04, n), np.full(n, 2.7)
     part = ParticleStepBounds(h, rho0, skin=SKIN)
     given = inputs(n, rng)
-    part.record(given, vmax2=float(np.max(np.sum(given.velocity**2, axis=1))))
+    part.record(given, travel=0.3 + 0.1 * comm.rank)
     ell = h * (rho0 / given.rho) ** (1 / 3)
     wave = ell / (given.c + 2.0 * given.closing)
     np.testing.assert_allclose(part.wave, wave, rtol=1e-15)
@@ -42,9 +42,7 @@ def test_the_global_bounds_are_the_minima_over_particles_and_ranks():
     assert b.wave == pytest.approx(comm.allreduce(float(wave.min()), op=MPI.MIN), rel=1e-15)
     assert b.rate == pytest.approx(comm.allreduce(float(part.rate.min()), op=MPI.MIN),
                                    rel=1e-15)
-    speed = comm.allreduce(float(np.sqrt(np.sum(given.velocity**2, axis=1)).max()),
-                           op=MPI.MAX)
-    assert b.travel == pytest.approx(0.5 * SKIN / speed, rel=1e-14)
+    assert b.travel == 0.3
     assert not part.take(comm).finite
 
 
@@ -56,7 +54,7 @@ def test_a_free_particle_at_rest_bounds_nothing_and_each_step_is_its_own():
     n = 30
     part = ParticleStepBounds(np.full(n, 0.03), np.full(n, 2.7), skin=SKIN)
     given = inputs(n, rng, free=4)
-    part.record(given, vmax2=1.0)
+    part.record(given, travel=1.0)
     policy = StepPolicy(cfl=0.4, rate_interval=1.0, viscous_safety=0.6)
     own = part.own_steps(policy, given)
     assert np.all(np.isinf(own[:4]))
@@ -81,12 +79,12 @@ def test_bounds_found_inside_set_aside_are_discarded_and_the_pending_ones_kept()
     n = 20
     part = ParticleStepBounds(np.full(n, 0.03), np.full(n, 2.7), skin=SKIN)
     first = inputs(n, rng)
-    part.record(first, vmax2=1.0)
+    part.record(first, travel=1.0)
     before = part.pending.as_array().copy()
     faster = first._replace(closing=first.closing + 5.0)  # a much shorter wave bound
     with part.set_aside():
-        part.record(faster, vmax2=4.0)
+        part.record(faster, travel=0.5)
         assert part.pending.wave < before[0]
     np.testing.assert_array_equal(part.pending.as_array(), before)
-    part.record(faster, vmax2=4.0)
+    part.record(faster, travel=0.5)
     assert part.pending.wave < before[0]

@@ -5,42 +5,6 @@ import numpy as np
 from hybrid_fx.particles import state
 
 
-def pairwise_max(d):
-    return float(np.max(np.linalg.norm(d[:, None, :] - d[None, :, :], axis=2)))
-
-
-def extent_of(d):
-    out = np.empty(7)
-    state.displacement_extent(d, np.zeros_like(d), out)
-    return out
-
-
-def test_displacement_extent_is_the_largest_displacement_and_the_componentwise_range():
-    rng = np.random.default_rng(3)
-    x_ref = rng.normal(size=(50, 3))
-    d = rng.normal(size=(50, 3))
-    out = np.empty(7)
-    state.displacement_extent(x_ref + d, x_ref, out)
-    assert np.isclose(out[0], np.max(np.sum(d * d, axis=1)))
-    assert np.allclose(out[1:4], -d.min(axis=0)) and np.allclose(out[4:7], d.max(axis=0))
-
-
-def test_relative_displacement_bound_holds_and_is_tight_for_two_bodies():
-    # Random displacements: the bound is never below the true largest relative one.
-    rng = np.random.default_rng(4)
-    for _ in range(20):
-        d = rng.normal(size=(40, 3)) * rng.uniform(0.1, 2.0, size=3)
-        assert state.relative_displacement_bound(extent_of(d)) >= pairwise_max(d) * (1 - 1e-12)
-    # A body moving as a whole onto one at rest: the span, half of twice the largest.
-    d = np.zeros((10, 3))
-    d[5:, 2] = -0.3
-    assert np.isclose(state.relative_displacement_bound(extent_of(d)), 0.3)
-    # Everything moving together: nothing moved apart.
-    assert state.relative_displacement_bound(extent_of(np.full((10, 3), 0.7))) < 1e-12
-    # Nothing to move.
-    assert state.relative_displacement_bound(extent_of(np.zeros((0, 3)))) == 0.0
-
-
 def blocked_state(n, rng):
     y = rng.normal(size=(n, 7))
     return y, rng.normal(size=(n, 7)), rng.uniform(0.5, 2.0, size=n)
