@@ -102,13 +102,13 @@ def sorted_order(keys):
 
 
 @numba.njit(cache=True)
-def bin_boxes(keys, x, d, v):
+def bin_boxes(keys, x, x_ref, v):
     """Per occupied bin, the boxes of its particles' displacements and velocities; local.
 
     Args:
         keys: Each particle's bin key (n,).
         x: Positions (n, 3) [cm].
-        d: Displacements (n, 3) [cm].
+        x_ref: Positions the displacements d = x - x_ref are taken from (n, 3) [cm].
         v: Velocities (n, 3) [cm/us].
 
     Returns:
@@ -137,12 +137,13 @@ def bin_boxes(keys, x, d, v):
             b += 1
             ukeys[b] = keys[i]
             for c in range(3):
-                box[b, c] = box[b, 3 + c] = d[i, c]
+                box[b, c] = box[b, 3 + c] = x[i, c] - x_ref[i, c]
                 box[b, 6 + c] = box[b, 9 + c] = v[i, c]
         else:
             for c in range(3):
-                box[b, c] = min(box[b, c], d[i, c])
-                box[b, 3 + c] = max(box[b, 3 + c], d[i, c])
+                d = x[i, c] - x_ref[i, c]
+                box[b, c] = min(box[b, c], d)
+                box[b, 3 + c] = max(box[b, 3 + c], d)
                 box[b, 6 + c] = min(box[b, 6 + c], v[i, c])
                 box[b, 9 + c] = max(box[b, 9 + c], v[i, c])
     return ukeys[:b + 1].copy(), box[:b + 1].copy(), extent
@@ -264,9 +265,11 @@ class LocalMotion:
         self.comm = comm
         self.width = float(width)
 
-    def spans(self, x: npt.NDArray[np.float64], d: npt.NDArray[np.float64],
+    def spans(self, x: npt.NDArray[np.float64], x_ref: npt.NDArray[np.float64],
               v: npt.NDArray[np.float64]) -> MotionSpans:
-        """The global bounds for owned positions x, displacements d and velocities v (n, 3).
+        """The global bounds for owned positions x, displacements from x_ref, velocities v.
+
+        All three (n, 3): [cm], [cm] and [cm/us].
 
         Collective: an allgather of each rank's box, an exchange of the bins near other
         ranks (more than one rank) and one reduction.
@@ -274,7 +277,7 @@ class LocalMotion:
         comm, w = self.comm, self.width
         x = np.ascontiguousarray(x)
         # Each rank's position box and velocity box go to every rank.
-        keys, box, mine = bin_boxes(_cell_keys(x, w), x, d, v)
+        keys, box, mine = bin_boxes(_cell_keys(x, w), x, x_ref, v)
         every = np.empty((comm.size, 12))
         comm.Allgather(mine, every)
         vlo, vhi = every[:, 6:9].min(axis=0), every[:, 9:12].max(axis=0)

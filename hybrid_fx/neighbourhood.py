@@ -94,8 +94,8 @@ class Neighbourhood:
         Returns:
             Whether it rebuilt.
         """
-        d = x - self._x_built if self._x_built is not None else np.zeros_like(x)
-        spans = self.motion.spans(x, d, v if v is not None else np.zeros_like(x))
+        spans = self.motion.spans(x, x if self._x_built is None else self._x_built,
+                                  np.zeros_like(x) if v is None else v)
         if v is not None:
             self.travel_step = self.travel_bound(spans)
         # The lists hold every pair within reach while no two particles within reach of

@@ -37,6 +37,7 @@ from hybrid_fx.elements.pyramid import (
 )
 from hybrid_fx.geometry.mesh import hex_volumes
 from hybrid_fx.materials import DamageLaw, Material, TulerButcher
+from hybrid_fx.particles import state
 from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.threads import zeros
 
@@ -315,7 +316,7 @@ class ElementTerms:
 
     def _same_positions(self, x: npt.NDArray[np.float64], kept: tuple | None) -> bool:
         """Whether ``kept`` (a cache keyed by owned positions) is at ``x`` on every rank."""
-        hit = kept is not None and np.array_equal(x, kept[0])
+        hit = kept is not None and state.same_values(x, kept[0])
         if self.comm.size > 1:  # a rank at rest could match alone: decide together
             hit = bool(self.comm.allreduce(int(hit), op=MPI.MIN))
         return hit

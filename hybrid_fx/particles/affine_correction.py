@@ -69,8 +69,8 @@ def affine_gradients(b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, 
         nhat: Reference bonds expected.
         w: Stretch weights prod_j phi(r_ij / r0_ij) [-].
         rho0: Reference density [g/cm3].
-        f: Out, (n, 3, 3) F_i where active.
-        f_inv_t: Out, (n, 3, 3) F_i^-T where active.
+        f: Out, (n, 3, 3) F_i where active (other rows undefined).
+        f_inv_t: Out, (n, 3, 3) F_i^-T where active (other rows undefined).
         rho_f: Out, rho0 / det F_i where active, else 0 [g/cm3].
         active: Out, whether the correction counts: usable, every bond present, w > 0 and
             det F > 0 (an inverted stencil keeps eq 4 alone).
@@ -148,12 +148,20 @@ def affine_kernel_sums(bonds, x, x0, f, active, rho0, nhat, k, dk_df, resid):
         active: Particles whose correction counts (:func:`affine_gradients`).
         rho0: Reference density of the owned and halo particles [g/cm3].
         nhat: Reference bonds expected.
-        k: (n,) zeros in; K_i [g/cm3].
-        dk_df: (n, 3, 3) zeros in; dK_i/dF_i [g/cm3].
-        resid: (n,) zeros in; sum_j |d_ij - F_i D_ij|^2, the least-squares residual [cm2].
+        k: Out, (n,) K_i (0 where not active) [g/cm3].
+        dk_df: Out, (n, 3, 3) dK_i/dF_i (0 where not active) [g/cm3].
+        resid: Out, (n,) sum_j |d_ij - F_i D_ij|^2, the least-squares residual (0 where
+            not active) [cm2].
     """
     start, other, rest = bonds
     for i in numba.prange(start.shape[0] - 1):
+        # Zeroed here, row by row, rather than filled beforehand: the rows are then in
+        # cache for the sums (a separate fill of (n, 3, 3) was a pass over memory).
+        k[i] = 0.0
+        resid[i] = 0.0
+        for r in range(3):
+            for c in range(3):
+                dk_df[i, r, c] = 0.0
         if not active[i]:
             continue
         for b in range(start[i], start[i + 1]):

@@ -10,6 +10,21 @@ import numba
 
 
 @numba.njit(cache=True)
+def same_values(a, b):
+    """Whether two (n, 3) arrays hold the same values (NaN equal to nothing); local.
+
+    ``np.array_equal`` without its temporaries: it stops at the first difference.
+    """
+    if a.shape[0] != b.shape[0]:
+        return False
+    for i in range(a.shape[0]):
+        for c in range(3):
+            if a[i, c] != b[i, c]:
+                return False
+    return True
+
+
+@numba.njit(cache=True)
 def velocities(y, mass, v):
     """Velocities p / m of the blocked state (n, 7) into v (n, 3); returns max |v|^2 [cm2/us2]."""
     worst = 0.0

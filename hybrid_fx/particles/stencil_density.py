@@ -143,8 +143,8 @@ class StencilDensity:
         w = np.ones(n)
         deformation.bond_sums(bonds, xl, x0, b, count, w)
         rho_kernel = np.ascontiguousarray(rho_kernel)
-        f_inv_t = zeros((n, 3, 3))
         if self.form == "deformation_gradient":
+            f_inv_t = zeros((n, 3, 3))
             rho_eff, weighted, excess = np.zeros(n), np.zeros(n), np.zeros(n)
             deformation.gradient_density(b, self.a_inv, self.usable, count, nhat, w, rho0,
                                          rho_kernel, rho_eff, weighted, excess, f_inv_t)
@@ -154,16 +154,18 @@ class StencilDensity:
                                 np.zeros(n))
         # Affine-corrected eq 4 of the owned particles; the halo's own ranks find theirs, and
         # their bond forces arrive through G and q on the halo.
-        f = zeros((n, 3, 3))
-        rho_f, active = np.zeros(n), np.zeros(n, dtype=np.bool_)
+        # F and F^-T are read where active only, and the kernels write every entry of the
+        # other outputs: no fill (each a pass over n x 9 doubles).
+        f, f_inv_t = np.empty((n, 3, 3)), np.empty((n, 3, 3))
+        rho_f, active = np.empty(n), np.empty(n, dtype=np.bool_)
         affine_correction.affine_gradients(b, self.a_inv, self.usable, count, nhat, w, rho0, f,
                                            f_inv_t, rho_f, active)
-        k, dk_df, resid = np.zeros(n), zeros((n, 3, 3)), np.zeros(n)
+        k, dk_df, resid = np.empty(n), np.empty((n, 3, 3)), np.empty(n)
         affine_correction.affine_kernel_sums(bonds, xl, x0, f, active,
                                              np.ascontiguousarray(rho0_local), nhat, k, dk_df,
                                              resid)
-        correction, dcorr = np.zeros(n), zeros((n, 3, 3))
-        spring, eta = np.zeros(n), np.zeros(n)
+        correction, dcorr = np.empty(n), np.empty((n, 3, 3))
+        spring, eta = np.empty(n), np.empty(n)
         affine_correction.affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid,
                                             self.trace_a, b, *self.nonaffine_fade,
                                             *self.crush_fade, correction,

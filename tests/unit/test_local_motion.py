@@ -50,7 +50,8 @@ def test_spans_are_the_union_boxes_of_adjacent_bins_and_bound_every_near_pair():
     # largest union-box diagonal of two adjacent bins (computed independently), bound
     # every pair closer than the width, and the far speed is the velocity box's diagonal.
     x, d, v = cloud(1)
-    s = LocalMotion(MPI.COMM_SELF, width=WIDTH).spans(x, d, v)
+    d = x - (x - d)  # the displacements as spans will take them
+    s = LocalMotion(MPI.COMM_SELF, width=WIDTH).spans(x, x - d, v)
     disp, speed = reference_spans(x, d, v, WIDTH)
     assert s.displacement == pytest.approx(disp, rel=1e-14)
     assert s.near_speed == pytest.approx(speed, rel=1e-14)
@@ -64,15 +65,15 @@ def test_spans_are_the_union_boxes_of_adjacent_bins_and_bound_every_near_pair():
 def test_a_body_moving_as_a_whole_has_no_relative_motion_however_far_and_fast():
     x, _, _ = cloud(2)
     shift = np.tile([3.0, -1.0, 0.5], (x.shape[0], 1))
-    s = LocalMotion(MPI.COMM_SELF, width=WIDTH).spans(x, shift, 0.7 * shift)
-    assert s.displacement == 0.0 and s.near_speed == 0.0 and s.far_speed == 0.0
+    s = LocalMotion(MPI.COMM_SELF, width=WIDTH).spans(x, x - shift, 0.7 * shift)
+    assert s.displacement < 1e-14 and s.near_speed == 0.0 and s.far_speed == 0.0
 
 
 def test_an_expanding_cloud_moves_little_locally_and_much_globally():
     # Given a cloud expanding homologously (d = e x, v = e' x), When its spans are taken,
     # Then the near bounds are a few bins' worth of the expansion, far below the global.
     x, _, _ = cloud(4)
-    s = LocalMotion(MPI.COMM_SELF, width=WIDTH).spans(x, 0.01 * x, 0.5 * x)
+    s = LocalMotion(MPI.COMM_SELF, width=WIDTH).spans(x, x - 0.01 * x, 0.5 * x)
     reach = 2 * np.sqrt(3) * WIDTH  # two adjacent bins span at most this
     assert s.displacement <= 0.01 * reach
     assert s.near_speed <= 0.5 * reach
@@ -85,12 +86,12 @@ def test_spans_on_every_rank_are_those_of_the_whole_set():
     # every rank gets exactly what one rank gets for the whole cloud.
     comm = MPI.COMM_WORLD
     x, d, v = cloud(5)
-    whole = LocalMotion(MPI.COMM_SELF, width=WIDTH).spans(x, d, v)
+    whole = LocalMotion(MPI.COMM_SELF, width=WIDTH).spans(x, x - d, v)
     rng = np.random.default_rng(0)
     for owner in (np.minimum((x[:, 0] > 0.2).astype(int), comm.size - 1),
                   rng.integers(0, comm.size, x.shape[0])):
         mine = owner == comm.rank
-        s = LocalMotion(comm, width=WIDTH).spans(x[mine], d[mine], v[mine])
+        s = LocalMotion(comm, width=WIDTH).spans(x[mine], x[mine] - d[mine], v[mine])
         assert s == whole
 
 
@@ -98,8 +99,8 @@ def test_a_rank_without_particles_takes_part():
     comm = MPI.COMM_WORLD
     x, d, v = cloud(6, n=200)
     mine = slice(None) if comm.rank == 0 else slice(0, 0)
-    s = LocalMotion(comm, width=WIDTH).spans(x[mine], d[mine], v[mine])
-    assert s == LocalMotion(MPI.COMM_SELF, width=WIDTH).spans(x, d, v)
+    s = LocalMotion(comm, width=WIDTH).spans(x[mine], x[mine] - d[mine], v[mine])
+    assert s == LocalMotion(MPI.COMM_SELF, width=WIDTH).spans(x, x - d, v)
 
 
 def test_width_must_be_positive():

@@ -57,3 +57,18 @@ def test_packed_rates_are_the_formulas_to_the_bit():
     assert np.array_equal(theta_s, expected_s)
     assert np.array_equal(out[:, :3], v) and np.array_equal(out[:, 3:6], force[:n])
     assert np.array_equal(out[:, 6], (diss[:n] - heat[:n]) / (m * cv * expected_s))
+
+
+def test_same_values_is_array_equal():
+    rng = np.random.default_rng(8)
+    a = rng.normal(size=(50, 3))
+    assert state.same_values(a, a.copy())
+    for i, c in ((0, 0), (49, 2), (17, 1)):
+        b = a.copy()
+        b[i, c] = np.nextafter(b[i, c], np.inf)
+        assert not state.same_values(a, b)
+    nan = a.copy()
+    nan[3, 1] = np.nan
+    assert not state.same_values(nan, nan.copy())  # as np.array_equal
+    assert not state.same_values(a, a[:49])
+    assert state.same_values(a[:0], a[:0])
