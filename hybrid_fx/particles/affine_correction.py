@@ -37,7 +37,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from hybrid_fx.particles.deformation import stencil_gradient
+from hybrid_fx.particles.deformation import bond_sum, stencil_gradient
 from hybrid_fx.particles.kernels import REST_TOLERANCE
 
 #: Non-affinity eta_i = sum_j |d_ij - F_i D_ij|^2 / sum_j |D_ij|^2 where the correction starts
@@ -57,11 +57,12 @@ NONAFFINE_FADE = (0.005, 0.02)
 CRUSH_FADE = (3.0, 4.5)
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
-def affine_gradients(b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, active):
-    """F_i = B_i A_i^-1, F_i^-T and rho0 / det F_i of each owned particle whose correction counts.
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _affine_gradient(i, b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, active):
+    """F_i = B_i A_i^-1, F_i^-T and rho0 / det F_i of particle i, if its correction counts.
 
     Args:
+        i: The particle.
         b: (n, 3, 3) B_i = sum_j d_ij D_ij^T [cm2].
         a_inv: (n, 3, 3) A_i^-1 [1/cm2].
         usable: Particles whose stencil may be used (a rest property).
@@ -75,16 +76,15 @@ def affine_gradients(b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, 
         active: Out, whether the correction counts: usable, every bond present, w > 0 and
             det F > 0 (an inverted stencil keeps eq 4 alone).
     """
-    for i in numba.prange(rho_f.shape[0]):
-        rho_f[i] = 0.0
-        active[i] = False
-        if not usable[i] or count[i] != nhat[i] or w[i] <= 0.0:
-            continue
-        det = stencil_gradient(b, a_inv, i, f[i], f_inv_t[i])
-        if det <= 0.0:
-            continue
-        active[i] = True
-        rho_f[i] = rho0[i] / det
+    rho_f[i] = 0.0
+    active[i] = False
+    if not usable[i] or count[i] != nhat[i] or w[i] <= 0.0:
+        return
+    det = stencil_gradient(b, a_inv, i, f[i], f_inv_t[i])
+    if det <= 0.0:
+        return
+    active[i] = True
+    rho_f[i] = rho0[i] / det
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -132,20 +132,23 @@ def _smooth_fade(x, start, end):
     return 1.0 - t * t * (3.0 - 2.0 * t), -6.0 * t * (1.0 - t) / width
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
-def affine_kernel_sums(bonds, x, x0, f, active, rho0, nhat, k, dk_df, resid):
-    """K_i = eq4_i(F_i D) - rho0_i, dK_i/dF and the fit's residual of every active particle.
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _kernel_sum(i, start, other, rest, x, x0, f, active, rho0, nhat, k, dk_df, resid):
+    """K_i = eq4_i(F_i D) - rho0_i, dK_i/dF and the fit's residual of particle i.
 
     The per-particle arrays (f, active, nhat, k, dk_df, resid) hold the owned particles
-    only (their length n), as ``bonds`` does; bond ends at n or beyond are halo particles.
+    only (their length n), as the bonds do; bond ends at n or beyond are halo particles.
 
     Args:
-        bonds: The owned particles' reference bonds
+        i: The particle.
+        start: Where each owned particle's reference bonds begin (n + 1,)
             (:class:`hybrid_fx.particles.deformation.Bonds`).
+        other: Each bond's other end.
+        rest: Each bond's rest length [cm].
         x: Current positions of the owned and halo particles [cm].
         x0: Reference positions of the owned and halo particles [cm].
         f: (n, 3, 3) F_i (read where active).
-        active: Particles whose correction counts (:func:`affine_gradients`).
+        active: Particles whose correction counts (:func:`_affine_gradient`).
         rho0: Reference density of the owned and halo particles [g/cm3].
         nhat: Reference bonds expected.
         k: Out, (n,) K_i (0 where not active) [g/cm3].
@@ -153,34 +156,32 @@ def affine_kernel_sums(bonds, x, x0, f, active, rho0, nhat, k, dk_df, resid):
         resid: Out, (n,) sum_j |d_ij - F_i D_ij|^2, the least-squares residual (0 where
             not active) [cm2].
     """
-    start, other, rest = bonds
-    for i in numba.prange(start.shape[0] - 1):
-        # Zeroed here, row by row, rather than filled beforehand: the rows are then in
-        # cache for the sums (a separate fill of (n, 3, 3) was a pass over memory).
-        k[i] = 0.0
-        resid[i] = 0.0
-        for r in range(3):
-            for c in range(3):
-                dk_df[i, r, c] = 0.0
-        if not active[i]:
-            continue
-        for b in range(start[i], start[i + 1]):
-            j = other[b]
-            d0 = x0[j, 0] - x0[i, 0]
-            d1 = x0[j, 1] - x0[i, 1]
-            d2 = x0[j, 2] - x0[i, 2]
-            _affine_bond(f, i, d0, d1, d2, rest[b], rho0[j] / nhat[i], k, dk_df)
-            resid[i] += _misfit(f, i, x[j, 0] - x[i, 0], x[j, 1] - x[i, 1],
-                                x[j, 2] - x[i, 2], d0, d1, d2)
+    # Zeroed here, row by row, rather than filled beforehand: the rows are then in cache
+    # for the sums (a separate fill of (n, 3, 3) was a pass over memory).
+    k[i] = 0.0
+    resid[i] = 0.0
+    for r in range(3):
+        for c in range(3):
+            dk_df[i, r, c] = 0.0
+    if not active[i]:
+        return
+    for b in range(start[i], start[i + 1]):
+        j = other[b]
+        d0 = x0[j, 0] - x0[i, 0]
+        d1 = x0[j, 1] - x0[i, 1]
+        d2 = x0[j, 2] - x0[i, 2]
+        _affine_bond(f, i, d0, d1, d2, rest[b], rho0[j] / nhat[i], k, dk_df)
+        resid[i] += _misfit(f, i, x[j, 0] - x[i, 0], x[j, 1] - x[i, 1],
+                            x[j, 2] - x[i, 2], d0, d1, d2)
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
-def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, b,
-                      fade_start, fade_end, crush_start, crush_end, correction, dcorr, spring,
-                      eta):
-    """The correction w_i psi_i phi_i e_i and its factors for the bond forces; local.
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _correction(i, active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, b, fade_start,
+                fade_end, crush_start, crush_end, correction, dcorr, spring, eta):
+    """The correction w_i psi_i phi_i e_i of particle i and its factors for the bond forces.
 
     Args:
+        i: The particle.
         active: Particles whose correction counts.
         w: Stretch weights [-].
         rho0: Reference density [g/cm3].
@@ -212,32 +213,60 @@ def affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a,
             (in G_i, through dcorr's spring_i B_i).
         eta: Out, the non-affinity resid / tr A [-].
     """
-    for i in numba.prange(correction.shape[0]):
-        correction[i] = 0.0
-        spring[i] = 0.0
-        eta[i] = 0.0
+    correction[i] = 0.0
+    spring[i] = 0.0
+    eta[i] = 0.0
+    for r in range(3):
+        for c in range(3):
+            dcorr[i, r, c] = 0.0
+    if not active[i]:
+        return
+    eta[i] = resid[i] / trace_a[i]
+    psi, dpsi = _smooth_fade(eta[i], fade_start, fade_end)
+    crush = rho_f[i] / rho0[i]
+    phi, dphi = _smooth_fade(crush, crush_start, crush_end)
+    if psi == 0.0 or phi == 0.0:
+        return
+    compressed = rho_f[i] > rho0[i]
+    e = (rho_f[i] - rho0[i] if compressed else 0.0) - k[i]
+    correction[i] = w[i] * psi * phi * e
+    spring[i] = 2.0 * w[i] * e * phi * dpsi / trace_a[i]
+    # -d(w psi phi e)/dF through phi: dc/dF = -c F^-T, and dcorr carries -dC/dF.
+    through_crush = w[i] * psi * e * dphi * crush
+    for r in range(3):
+        for c in range(3):
+            g = dk_df[i, r, c]
+            if compressed:
+                g += rho_f[i] * f_inv_t[i, r, c]
+            dcorr[i, r, c] = (w[i] * psi * phi * g + through_crush * f_inv_t[i, r, c]
+                              + spring[i] * b[i, r, c])
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def affine_stencil(bonds, x, x0, a_inv, usable, nhat, rho0_local, trace_a, fade_start,
+                   fade_end, crush_start, crush_end, b, count, w, f, f_inv_t, rho_f, active,
+                   k, dk_df, resid, correction, dcorr, spring, eta):
+    """The four passes of the correction, particle by particle in one pass; local.
+
+    :func:`hybrid_fx.particles.deformation.bond_sums` (into b, count and w, all written:
+    no pre-fill), then :func:`_affine_gradient`, :func:`_kernel_sum` and :func:`_correction`
+    of each particle in turn: the second walk over a particle's bonds reads the neighbours
+    the first just brought into cache. ``rho0_local`` holds the owned and halo particles' reference
+    densities; the other arguments are as those functions'.
+    """
+    start, other, rest = bonds
+    for i in numba.prange(start.shape[0] - 1):
         for r in range(3):
             for c in range(3):
-                dcorr[i, r, c] = 0.0
-        if not active[i]:
-            continue
-        eta[i] = resid[i] / trace_a[i]
-        psi, dpsi = _smooth_fade(eta[i], fade_start, fade_end)
-        crush = rho_f[i] / rho0[i]
-        phi, dphi = _smooth_fade(crush, crush_start, crush_end)
-        if psi == 0.0 or phi == 0.0:
-            continue
-        compressed = rho_f[i] > rho0[i]
-        e = (rho_f[i] - rho0[i] if compressed else 0.0) - k[i]
-        correction[i] = w[i] * psi * phi * e
-        spring[i] = 2.0 * w[i] * e * phi * dpsi / trace_a[i]
-        # -d(w psi phi e)/dF through phi: dc/dF = -c F^-T, and dcorr carries -dC/dF.
-        through_crush = w[i] * psi * e * dphi * crush
-        for r in range(3):
-            for c in range(3):
-                g = dk_df[i, r, c]
-                if compressed:
-                    g += rho_f[i] * f_inv_t[i, r, c]
-                dcorr[i, r, c] = (w[i] * psi * phi * g + through_crush * f_inv_t[i, r, c]
-                                  + spring[i] * b[i, r, c])
+                b[i, r, c] = 0.0
+        count[i] = 0
+        w[i] = 1.0
+        bond_sum(i, start, other, rest, x, x0, b, count, w)
+        _affine_gradient(i, b, a_inv, usable, count, nhat, w, rho0_local, f, f_inv_t, rho_f,
+                         active)
+        _kernel_sum(i, start, other, rest, x, x0, f, active, rho0_local, nhat, k, dk_df,
+                    resid)
+        _correction(i, active, w, rho0_local, rho_f, k, f_inv_t, dk_df, resid, trace_a, b,
+                    fade_start, fade_end, crush_start, crush_end, correction, dcorr, spring,
+                    eta)
 

@@ -215,6 +215,46 @@ def _fade(s):
     return 1.0 - t * t * (3.0 - 2.0 * t), -6.0 * t * (1.0 - t) / width
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def bond_sum(i, start, other, rest, x, x0, b, count, w):
+    """:func:`bond_sums` of particle i alone."""
+    # The sums in scalars: stores to b would have to be reloaded around every load of x
+    # (numba cannot tell the arrays apart). Same additions in the same order as into b.
+    xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+    yi0, yi1, yi2 = x0[i, 0], x0[i, 1], x0[i, 2]
+    s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
+    wi = 1.0
+    for k in range(start[i], start[i + 1]):
+        j = other[k]
+        d0, d1, d2 = x[j, 0] - xi0, x[j, 1] - xi1, x[j, 2] - xi2
+        e0, e1, e2 = x0[j, 0] - yi0, x0[j, 1] - yi1, x0[j, 2] - yi2
+        s00 += d0 * e0
+        s01 += d0 * e1
+        s02 += d0 * e2
+        s10 += d1 * e0
+        s11 += d1 * e1
+        s12 += d1 * e2
+        s20 += d2 * e0
+        s21 += d2 * e1
+        s22 += d2 * e2
+        r2 = d0 * d0 + d1 * d1 + d2 * d2
+        if r2 <= (_UNFADED * rest[k]) ** 2:
+            continue  # well inside the taper's start: phi = 1 without the square root
+        phi, _ = _fade(np.sqrt(r2) / rest[k])
+        wi *= phi
+    b[i, 0, 0] += s00
+    b[i, 0, 1] += s01
+    b[i, 0, 2] += s02
+    b[i, 1, 0] += s10
+    b[i, 1, 1] += s11
+    b[i, 1, 2] += s12
+    b[i, 2, 0] += s20
+    b[i, 2, 1] += s21
+    b[i, 2, 2] += s22
+    count[i] += start[i + 1] - start[i]
+    w[i] *= wi
+
+
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def bond_sums(bonds, x, x0, b, count, w):
     """One pass over the reference bonds: B_i, bond counts and stretch weights; local.
@@ -225,41 +265,7 @@ def bond_sums(bonds, x, x0, b, count, w):
     """
     start, other, rest = bonds
     for i in numba.prange(start.shape[0] - 1):
-        # The sums in scalars: stores to b would have to be reloaded around every load of x
-        # (numba cannot tell the arrays apart). Same additions in the same order as into b.
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        yi0, yi1, yi2 = x0[i, 0], x0[i, 1], x0[i, 2]
-        s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
-        wi = 1.0
-        for k in range(start[i], start[i + 1]):
-            j = other[k]
-            d0, d1, d2 = x[j, 0] - xi0, x[j, 1] - xi1, x[j, 2] - xi2
-            e0, e1, e2 = x0[j, 0] - yi0, x0[j, 1] - yi1, x0[j, 2] - yi2
-            s00 += d0 * e0
-            s01 += d0 * e1
-            s02 += d0 * e2
-            s10 += d1 * e0
-            s11 += d1 * e1
-            s12 += d1 * e2
-            s20 += d2 * e0
-            s21 += d2 * e1
-            s22 += d2 * e2
-            r2 = d0 * d0 + d1 * d1 + d2 * d2
-            if r2 <= (_UNFADED * rest[k]) ** 2:
-                continue  # well inside the taper's start: phi = 1 without the square root
-            phi, _ = _fade(np.sqrt(r2) / rest[k])
-            wi *= phi
-        b[i, 0, 0] += s00
-        b[i, 0, 1] += s01
-        b[i, 0, 2] += s02
-        b[i, 1, 0] += s10
-        b[i, 1, 1] += s11
-        b[i, 1, 2] += s12
-        b[i, 2, 0] += s20
-        b[i, 2, 1] += s21
-        b[i, 2, 2] += s22
-        count[i] += start[i + 1] - start[i]
-        w[i] *= wi
+        bond_sum(i, start, other, rest, x, x0, b, count, w)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -267,7 +273,7 @@ def stencil_gradient(b, a_inv, i, f, f_inv_t):
     """F = B_i A_i^-1 into f (3, 3) and, where det F > 0, F^-T into f_inv_t (3, 3); det F.
 
     Shared by both stencil densities (:func:`gradient_density`,
-    :func:`hybrid_fx.particles.affine_correction.affine_gradients`).
+    :func:`hybrid_fx.particles.affine_correction.affine_stencil`).
     """
     for r in range(3):
         for c in range(3):
@@ -400,7 +406,7 @@ def bond_forces(bonds, x, x0, g, q, spring, force, *, level=None, pass_level=0):
         q: (n,) q_i = a_i w_i (rho_F,i - rho0_i), 0 where rho_eff does not count
             [g cm2/us^2].
         spring: (n,) the central factor of the affine correction's non-affinity fade
-            (:func:`hybrid_fx.particles.affine_correction.affine_correction`); 0 for the max
+            (:func:`hybrid_fx.particles.affine_correction.affine_stencil`); 0 for the max
             form [g/us^2].
         force: (n, 3) accumulates the forces [g cm/us^2] (halo rows come out incomplete).
         level: (n,) each particle's step bin, or None (all in bin 0): then only the terms of

@@ -138,12 +138,14 @@ class StencilDensity:
         """
         n = rho_kernel.shape[0]
         rho0 = np.ascontiguousarray(rho0_local[:n])
-        b = zeros((n, 3, 3))
-        count = np.zeros(n, dtype=np.int64)
-        w = np.ones(n)
-        deformation.bond_sums(bonds, xl, x0, b, count, w)
         rho_kernel = np.ascontiguousarray(rho_kernel)
+        count = np.empty(n, dtype=np.int64)
+        w = np.empty(n)
         if self.form == "deformation_gradient":
+            b = zeros((n, 3, 3))
+            count[:] = 0
+            w[:] = 1.0
+            deformation.bond_sums(bonds, xl, x0, b, count, w)
             f_inv_t = zeros((n, 3, 3))
             rho_eff, weighted, excess = np.zeros(n), np.zeros(n), np.zeros(n)
             deformation.gradient_density(b, self.a_inv, self.usable, count, nhat, w, rho0,
@@ -153,23 +155,18 @@ class StencilDensity:
                                 active, excess, weighted[:, None, None] * f_inv_t, np.zeros(n),
                                 np.zeros(n))
         # Affine-corrected eq 4 of the owned particles; the halo's own ranks find theirs, and
-        # their bond forces arrive through G and q on the halo.
-        # F and F^-T are read where active only, and the kernels write every entry of the
-        # other outputs: no fill (each a pass over n x 9 doubles).
-        f, f_inv_t = np.empty((n, 3, 3)), np.empty((n, 3, 3))
+        # their bond forces arrive through G and q on the halo. One pass writes every entry
+        # of every output (F and F^-T are read where active only).
+        b, f, f_inv_t = np.empty((n, 3, 3)), np.empty((n, 3, 3)), np.empty((n, 3, 3))
         rho_f, active = np.empty(n), np.empty(n, dtype=np.bool_)
-        affine_correction.affine_gradients(b, self.a_inv, self.usable, count, nhat, w, rho0, f,
-                                           f_inv_t, rho_f, active)
         k, dk_df, resid = np.empty(n), np.empty((n, 3, 3)), np.empty(n)
-        affine_correction.affine_kernel_sums(bonds, xl, x0, f, active,
-                                             np.ascontiguousarray(rho0_local), nhat, k, dk_df,
-                                             resid)
         correction, dcorr = np.empty(n), np.empty((n, 3, 3))
         spring, eta = np.empty(n), np.empty(n)
-        affine_correction.affine_correction(active, w, rho0, rho_f, k, f_inv_t, dk_df, resid,
-                                            self.trace_a, b, *self.nonaffine_fade,
-                                            *self.crush_fade, correction,
-                                            dcorr, spring, eta)
+        affine_correction.affine_stencil(bonds, xl, x0, self.a_inv, self.usable, nhat,
+                                         np.ascontiguousarray(rho0_local), self.trace_a,
+                                         *self.nonaffine_fade, *self.crush_fade, b, count, w,
+                                         f, f_inv_t, rho_f, active, k, dk_df, resid,
+                                         correction, dcorr, spring, eta)
         active &= eta < self.nonaffine_fade[1]
         # The particle terms carry compression only: where the correction would take the
         # density below rho0 (a sheared, flowing stencil whose bonds have relaxed while F
