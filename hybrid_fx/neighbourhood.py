@@ -136,6 +136,11 @@ class Neighbourhood:
         self.body = np.ascontiguousarray(li[:, 3])
         self._ref_keys = np.concatenate([ps.ref_keys, h.exchange(ps.ref_keys)])
         self._ref_rest = np.concatenate([ps.ref_rest, h.exchange(ps.ref_rest)])
+        #: Each local particle's interaction reach R_i = max(2 h_i, its reference bonds'
+        #: rest lengths) [cm]; a pair's is the larger of its two, and the lists hold the
+        #: pairs closer than that plus the skin.
+        self.reach_local = np.maximum(2.0 * self.columns[2], self._ref_rest.max(
+            axis=1, initial=0.0))
         self._x_built = x.copy()
         self.rebuilds += 1
         self.max_halo = max(self.max_halo, h.num_ghosts)
@@ -171,8 +176,9 @@ class Neighbourhood:
         return out
 
     def build_pairs(self, xl: npt.NDArray[np.float64]) -> None:
-        """The pairs closer than reach plus skin at local positions ``xl``; local."""
+        """The pairs closer than their reach plus the skin at local positions ``xl``; local."""
         self.pi, self.pj, self.r0 = neighbour_pairs(
             xl, cutoff=self.kernel_reach + self.skin, num_owned=self.size_local,
-            kind=self.kind, key=self.key, ref_keys=self._ref_keys, ref_rest=self._ref_rest)
+            kind=self.kind, key=self.key, ref_keys=self._ref_keys, ref_rest=self._ref_rest,
+            radius=np.minimum(self.reach_local + self.skin, self.kernel_reach + self.skin))
         self.need_pairs = False

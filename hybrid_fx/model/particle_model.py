@@ -250,7 +250,7 @@ class ParticleModel:
         nb, d = self.nbr, self.dissipation
         kernels.pair_forces(nb.pi, nb.pj, nb.r0, ev.xl, ev.vl, ev.rho0_l, ev.h_l, ev.nhat_l,
                             KERNEL_BETA, ev.a_l, ev.a_ref_l, ev.mass_l, ev.c_l, ev.th_l, ev.cv_l,
-                            d.linear, d.quadratic, d.conduction, nb.kernel_reach, force, diss,
+                            d.linear, d.quadratic, d.conduction, nb.reach_local, force, diss,
                             heat, closing, damping, visc_coef, touching,
                             viscous_force=self.viscosity_update == "rates",
                             stiffening=self.density_model.contact_stiffening, level=level,

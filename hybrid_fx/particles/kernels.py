@@ -130,7 +130,6 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
                   level, pass_level, force, dissipation, heat, closing, damping, visc_coef,
                   touching):
     """:func:`pair_forces` over the pairs [lo, hi); local."""
-    reach2 = reach * reach
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
         own_i = own_j = 1.0
@@ -149,12 +148,13 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
         ex, ey, ez, r2 = _offset(x, i, j)
         # In the lists' skin (half the pairs): no force, and no approach that counts
         # (below); decided before the square root, sqrt(fl(reach^2)) being reach exactly.
-        if r2 >= reach2:
+        rr = max(reach[i], reach[j])
+        if r2 >= rr * rr:
             continue
         if r2 == 0.0:
             continue  # coincident particles: no line of centres, the pair force vanishes
         r = np.sqrt(r2)
-        if r >= reach:
+        if r >= rr:
             continue
         active = False
         dudr = 0.0
@@ -242,12 +242,13 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
             density replaces eq 4 (:mod:`hybrid_fx.particles.deformation`).
         mass, c, theta, cv: Mass [g], sound speed [cm/us], temperature [kK], c_v.
         visc_linear, visc_quadratic, conduction: Dimensionless coefficients.
-        reach: Pairs closer than this count for ``closing`` [cm]: the kernel reach, within
-            which every pair is listed whenever the lists were built.
+        reach: (n,) each particle's interaction reach [cm]; a pair closer than the larger
+            of its two counts for ``closing``: within it every pair is listed whenever the
+            lists were built.
         force: (n, 3) accumulates -dU0/dc plus viscous forces [g cm/us^2].
         dissipation: (n,) accumulates viscous dissipation rate [Mbar cm3/us].
         heat: (n,) accumulates conducted heat leaving the particle [Mbar cm3/us].
-        closing: (n,) max approach speed over the neighbours within ``reach`` [cm/us].
+        closing: (n,) max approach speed over the neighbours within reach [cm/us].
         damping: (n,) accumulates the viscous rate sum_j coef_ij / m_i [1/us]; an explicit
             step must stay below its inverse.
         visc_coef: (pairs,) receives each pair's viscous coefficient coef_ij [g/us], 0

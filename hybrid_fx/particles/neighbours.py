@@ -58,14 +58,15 @@ def _sorted_by_cell(x, cutoff):
 
 
 @numba.njit(cache=True)
-def _pairs_from(a_start, a_end, sk, order, xs, c2, n_owned, out_i, out_j, base, capacity):
+def _pairs_from(a_start, a_end, sk, order, xs, rs, n_owned, out_i, out_j, base, capacity):
     """The pairs of the sorted particles [a_start, a_end) (whole cells); returns their count.
 
     Particles are sorted by cell key (z in the lowest bits), so the three cells of one
     (x, y) column around a cell hold one contiguous run of the sorted particles: nine runs
     per cell. Their start moves forward monotonically as the cells are walked in key order,
     so nine pointers find them without a search (one binary search each to begin). A pair
-    is taken from its lower sorted position only. Pairs go to out[base:], at most
+    is taken from its lower sorted position only, when closer than the larger of its two
+    particles' search radii ``rs`` (in sorted order). Pairs go to out[base:], at most
     ``capacity`` of them; the count returned may exceed it (nothing is written past).
     """
     n = sk.shape[0]
@@ -105,7 +106,8 @@ def _pairs_from(a_start, a_end, sk, order, xs, c2, n_owned, out_i, out_j, base, 
                     for d in range(3):
                         s = xs[a, d] - xs[b, d]
                         r2 += s * s
-                    if r2 < c2:
+                    c = max(rs[a], rs[b])
+                    if r2 < c * c:
                         if m < capacity:
                             out_i[base + m] = min(i, j)
                             out_j[base + m] = max(i, j)
@@ -115,8 +117,10 @@ def _pairs_from(a_start, a_end, sk, order, xs, c2, n_owned, out_i, out_j, base, 
 
 
 @numba.njit(cache=True, parallel=True)
-def _pairs(x, cutoff, n_owned, capacity, chunks):
-    """Pairs closer than cutoff, cell by cell; returns (i, j, count) or count > capacity.
+def _pairs(x, cutoff, radius, n_owned, capacity, chunks):
+    """Pairs closer than the larger of their radii, cell by cell (cells of side cutoff).
+
+    Returns (i, j, count), or count > capacity when the output was too short.
 
     The sorted particles are cut into ``chunks`` runs of whole cells, one per thread, each
     finding its pairs into its own share of the output; the shares are joined in order, so
@@ -124,6 +128,9 @@ def _pairs(x, cutoff, n_owned, capacity, chunks):
     """
     n = x.shape[0]
     sk, order, xs = _sorted_by_cell(x, cutoff)
+    rs = np.empty(n)
+    for a in range(n):
+        rs[a] = radius[order[a]]
     starts = np.empty(chunks + 1, np.int64)
     for t in range(chunks + 1):
         a = n * t // chunks
@@ -135,8 +142,8 @@ def _pairs(x, cutoff, n_owned, capacity, chunks):
     out_j = np.empty(share * chunks, np.int32)
     counts = np.zeros(chunks, np.int64)
     for t in numba.prange(chunks):
-        counts[t] = _pairs_from(starts[t], starts[t + 1], sk, order, xs, cutoff * cutoff,
-                                n_owned, out_i, out_j, t * share, share)
+        counts[t] = _pairs_from(starts[t], starts[t + 1], sk, order, xs, rs, n_owned, out_i,
+                                out_j, t * share, share)
     m = 0
     for t in range(chunks):
         m += counts[t]
@@ -205,17 +212,22 @@ def neighbour_pairs(
     x: npt.NDArray[np.float64], *, cutoff: float, num_owned: int,
     kind: npt.NDArray[np.int32], key: npt.NDArray[np.int64],
     ref_keys: npt.NDArray[np.int64], ref_rest: npt.NDArray[np.float64],
+    radius: npt.NDArray[np.float64] | None = None,
 ) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int32], npt.NDArray[np.float64]]:
-    """All pairs closer than ``cutoff`` among local particles; local (no communication).
+    """All pairs closer than their search radius among local particles; local.
 
     Args:
         x: Positions (n, 3) [cm], owned particles first.
-        cutoff: Search radius [cm].
+        cutoff: Search radius [cm]; with ``radius``, the largest of them.
         num_owned: Particles [0, num_owned) are owned; pairs of two others are skipped.
         kind: CORNER (0) or CENTRE (1) per particle.
         key: Rank-independent particle ids.
         ref_keys: (n, 8) corner keys of centre particles.
         ref_rest: (n, 8) rest distances of those reference pairs [cm].
+        radius: Each particle's own search radius [cm] (at most ``cutoff``): a pair is
+            taken when closer than the larger of its two (a graded mesh's fine particles
+            then list the pairs their own kernel needs, not the coarsest's). None: all
+            ``cutoff``.
 
     Returns:
         (i, j, r0): pair indices with i < j, sorted by i (for memory locality), and each
@@ -225,10 +237,15 @@ def neighbour_pairs(
     if cutoff <= 0:
         raise ValueError(f"cutoff must be positive, got {cutoff}")
     x = np.ascontiguousarray(x, dtype=np.float64)
+    if radius is None:
+        radius = np.full(x.shape[0], float(cutoff))
+    elif not np.all(radius <= cutoff):
+        raise ValueError(f"every radius must be at most the cutoff {cutoff}")
+    radius = np.ascontiguousarray(radius, dtype=np.float64)
     capacity = 16 * x.shape[0] + 16
     chunks = threads_for(x.shape[0], MIN_PARTICLES_PER_THREAD)
     while True:
-        pi, pj, m = _pairs(x, cutoff, num_owned, capacity, chunks)
+        pi, pj, m = _pairs(x, cutoff, radius, num_owned, capacity, chunks)
         if pi.shape[0] == m:
             break
         capacity = m  # compressed debris: more pairs than guessed; enough for any share now

@@ -11,20 +11,23 @@ from tests.conftest import plate_scene
 
 
 def missing_pairs(comm, nb, x):
-    """Pairs within the kernel reach, one particle owned here, that the lists lack."""
+    """Pairs within their reach (the larger of their two), one owned here, the lists lack."""
     xl = nb.local(x)
     keys = nb.key
-    gathered = comm.allgather((x, keys[: x.shape[0]]))
+    n = x.shape[0]
+    gathered = comm.allgather((x, keys[:n], nb.reach_local[:n]))
     xs = np.concatenate([g[0] for g in gathered])
     ks = np.concatenate([g[1] for g in gathered])
-    mine = set(keys[: x.shape[0]].tolist())
+    rs = np.concatenate([g[2] for g in gathered])
+    mine = set(keys[:n].tolist())
     truth = {tuple(sorted((int(ks[a]), int(ks[b]))))
              for a, b in cKDTree(xs).query_pairs(nb.kernel_reach * (1 - 1e-9))
-             if int(ks[a]) in mine or int(ks[b]) in mine}
+             if (int(ks[a]) in mine or int(ks[b]) in mine)
+             and np.linalg.norm(xs[a] - xs[b]) < max(rs[a], rs[b]) * (1 - 1e-9)}
     r = np.linalg.norm(xl[nb.pi] - xl[nb.pj], axis=1)
+    near = r < np.maximum(nb.reach_local[nb.pi], nb.reach_local[nb.pj])
     listed = {tuple(sorted((int(keys[i]), int(keys[j]))))
-              for i, j in zip(nb.pi[r < nb.kernel_reach], nb.pj[r < nb.kernel_reach],
-                              strict=True)}
+              for i, j in zip(nb.pi[near], nb.pj[near], strict=True)}
     return truth - listed
 
 

@@ -127,7 +127,7 @@ def _energy_and_forces(b, x, coef, pairs):
     zeros = [np.zeros(n) for _ in range(4)]
     kernels.pair_forces(*pairs[0], np.ascontiguousarray(x), np.zeros((n, 3)), b["rho0"], b["h"],
                         b["nhat"], 0.0, coef, a_ref, np.ones(n), np.ones(n), np.ones(n),
-                        np.ones(n), 0.0, 0.0, 0.0, 1.0, force, *zeros,
+                        np.ones(n), 0.0, 0.0, 0.0, np.ones(n), force, *zeros,
                         np.zeros(len(pairs[0][0])), np.zeros(n))
     return float(coef @ rho), force, rho_f
 

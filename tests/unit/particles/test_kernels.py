@@ -69,7 +69,7 @@ def viscous_block(seed):
     coef = np.zeros(len(pi))
     kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, np.zeros(n),
                         np.zeros(n), mass, np.full(n, 0.5), np.ones(n), np.full(n, 0.009),
-                        0.5, 1.0, 0.0, 1.0, force, diss, heat, closing, damping, coef,
+                        0.5, 1.0, 0.0, np.ones(n), force, diss, heat, closing, damping, coef,
                         np.zeros(n))
     return pi, pj, coef, damping, v, mass, force, diss
 
@@ -169,7 +169,7 @@ def test_only_pairs_that_carry_a_force_mark_their_particles_as_touching():
                                                      *(np.zeros(n) for _ in range(5)))
     kernels.pair_forces(pi, pj, r0, x, v, np.full(n, RHO0), h, np.ones(n), BETA, a, a,
                         np.full(n, 1e-3), np.full(n, 2.0), np.ones(n), np.full(n, 0.009),
-                        0.5, 1.0, 0.1, 0.05, force, diss, heat, closing, damping,
+                        0.5, 1.0, 0.1, np.full(n, 0.05), force, diss, heat, closing, damping,
                         np.zeros(2), touching)
     np.testing.assert_array_equal(touching, [1, 1, 0, 0, 0])
     assert closing[2] == closing[3] == pytest.approx(0.1)
@@ -195,7 +195,7 @@ def test_pair_forces_conserve_momentum_and_dissipate():
     coef = np.zeros(len(pi))
     kernels.pair_forces(pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, a, mass,
                         np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009),
-                        0.5, 1.0, 0.1, 1.0, force, diss, heat, closing, damping, coef,
+                        0.5, 1.0, 0.1, np.ones(n), force, diss, heat, closing, damping, coef,
                         np.zeros(n))
     scale = np.abs(force).sum()
     assert scale > 0
@@ -239,8 +239,8 @@ def test_threaded_pair_passes_agree_with_one_thread_to_round_off():
         np.testing.assert_allclose(q, p, rtol=1e-13, atol=1e-15)
     a = rng.uniform(0.0, 1e-4, n)
     common = (pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, 2.0, a, a, np.full(n, 1e-3),
-              np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1, 1.0,
-              1.0, np.zeros(n, dtype=np.int64), 0)
+              np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1,
+              np.ones(n), 1.0, np.zeros(n, dtype=np.int64), 0)
 
     one, three = one_and_three_threads(
         kernels._forces_range, kernels._forces_threads, len(pi), common,
@@ -267,7 +267,7 @@ def test_the_bins_passes_partition_the_pair_terms():
     _, (pi, pj, r0) = density(b, x)
     a = rng.uniform(1e-5, 1e-4, n)
     args = (pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, a, a, np.full(n, 1e-3),
-            np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1, 1.0)
+            np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1, np.ones(n))
 
     def one_pass(level, pass_level, coef):
         out = (np.zeros((n, 3)), *(np.zeros(n) for _ in range(5)))
