@@ -31,17 +31,24 @@ def missing_pairs(comm, nb, x):
     return truth - listed
 
 
-def test_lists_hold_every_pair_within_reach_while_bodies_fly_together_and_collide():
-    # Given a plate flying at 5 km/s onto one at rest, through contact,
+@pytest.mark.parametrize("flyer_thickness", [0.4, 0.25])
+def test_lists_hold_every_pair_within_reach_while_bodies_fly_together_and_collide(
+        flyer_thickness):
+    # Given a plate flying at 5 km/s onto one at rest, through contact (a thinner flyer:
+    # its cells, and so its particles' reach, smaller than the target's),
     # When the lists are rebuilt only once the relative displacement passes the skin,
-    # Then after every step every pair within the kernel reach is listed, and some step
+    # Then after every step every pair within its reach is listed, and some step
     # kept its lists although a particle had moved more than half the skin (the looser
     # relative bound was used, not only the largest displacement).
     comm = MPI.COMM_WORLD
     doc = plate_scene()
     doc["bodies"][1]["velocity"]["speed"] = "5 km/s"
+    doc["bodies"][1]["thickness"] = flyer_thickness
+    doc["bodies"][1]["center"] = [0, 0, 0.32 + 0.5 * flyer_thickness]
     sim = set_up(comm, parse_scene(doc))
     nb, integ = sim.model.nbr, sim.integrator
+    reaches = np.unique(np.round(np.concatenate(comm.allgather(nb.reach_local[:nb.size_local])), 6))
+    assert (len(reaches) > 1) == (flyer_thickness < 0.4)
     kept_past_half_skin = False
     while integ.time < 0.5:
         built_before = nb.rebuilds
