@@ -58,6 +58,14 @@ CRUSH_FADE = (3.0, 4.5)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
+def _zero_matrix(m, i):
+    """m[i] = 0 for a (n, 3, 3) array, in place."""
+    for r in range(3):
+        for c in range(3):
+            m[i, r, c] = 0.0
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _affine_gradient(i, b, a_inv, usable, count, nhat, w, rho0, f, f_inv_t, rho_f, active):
     """F_i = B_i A_i^-1, F_i^-T and rho0 / det F_i of particle i, if its correction counts.
 
@@ -160,9 +168,7 @@ def _kernel_sum(i, start, other, rest, x, x0, f, active, rho0, nhat, k, dk_df, r
     # for the sums (a separate fill of (n, 3, 3) was a pass over memory).
     k[i] = 0.0
     resid[i] = 0.0
-    for r in range(3):
-        for c in range(3):
-            dk_df[i, r, c] = 0.0
+    _zero_matrix(dk_df, i)
     if not active[i]:
         return
     for b in range(start[i], start[i + 1]):
@@ -216,9 +222,7 @@ def _correction(i, active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, b,
     correction[i] = 0.0
     spring[i] = 0.0
     eta[i] = 0.0
-    for r in range(3):
-        for c in range(3):
-            dcorr[i, r, c] = 0.0
+    _zero_matrix(dcorr, i)
     if not active[i]:
         return
     eta[i] = resid[i] / trace_a[i]
@@ -256,9 +260,7 @@ def affine_stencil(bonds, x, x0, a_inv, usable, nhat, rho0_local, trace_a, fade_
     """
     start, other, rest = bonds
     for i in numba.prange(start.shape[0] - 1):
-        for r in range(3):
-            for c in range(3):
-                b[i, r, c] = 0.0
+        _zero_matrix(b, i)
         count[i] = 0
         w[i] = 1.0
         bond_sum(i, start, other, rest, x, x0, b, count, w)

@@ -26,17 +26,10 @@ def same_values(a, b):
 
 @numba.njit(cache=True)
 def velocities(y, mass, v):
-    """Velocities p / m of the blocked state (n, 7) into v (n, 3); returns max |v|^2 [cm2/us2]."""
-    worst = 0.0
+    """Velocities p / m of the blocked state (n, 7) into v (n, 3)."""
     for i in range(y.shape[0]):
-        s = 0.0
         for c in range(3):
-            vc = y[i, 3 + c] / mass[i]
-            v[i, c] = vc
-            s += vc * vc
-        if s > worst:
-            worst = s
-    return worst
+            v[i, c] = y[i, 3 + c] / mass[i]
 
 
 @numba.njit(cache=True, parallel=True)

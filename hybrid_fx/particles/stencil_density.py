@@ -139,12 +139,8 @@ class StencilDensity:
         n = rho_kernel.shape[0]
         rho0 = np.ascontiguousarray(rho0_local[:n])
         rho_kernel = np.ascontiguousarray(rho_kernel)
-        count = np.empty(n, dtype=np.int64)
-        w = np.empty(n)
         if self.form == "deformation_gradient":
-            b = zeros((n, 3, 3))
-            count[:] = 0
-            w[:] = 1.0
+            b, count, w = zeros((n, 3, 3)), np.zeros(n, dtype=np.int64), np.ones(n)
             deformation.bond_sums(bonds, xl, x0, b, count, w)
             f_inv_t = zeros((n, 3, 3))
             rho_eff, weighted, excess = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -158,6 +154,7 @@ class StencilDensity:
         # their bond forces arrive through G and q on the halo. One pass writes every entry
         # of every output (F and F^-T are read where active only).
         b, f, f_inv_t = np.empty((n, 3, 3)), np.empty((n, 3, 3)), np.empty((n, 3, 3))
+        count, w = np.empty(n, dtype=np.int64), np.empty(n)
         rho_f, active = np.empty(n), np.empty(n, dtype=np.bool_)
         k, dk_df, resid = np.empty(n), np.empty((n, 3, 3)), np.empty(n)
         correction, dcorr = np.empty(n), np.empty((n, 3, 3))
