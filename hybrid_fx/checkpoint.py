@@ -106,7 +106,9 @@ def write(comm: MPI.Comm, folder: Path, *, scene: Scene, key: npt.NDArray[np.int
     tmp = folder / (FILE + ".tmp")
     with h5py.File(tmp, "w") as f:
         f.attrs["fingerprint"] = json.dumps(fingerprint(scene))
-        f.attrs["scalars"] = json.dumps(scalars)
+        # A dataset, not an attribute: attributes stop at 64 KiB, and the scalars hold the
+        # energy history, one entry per frame.
+        f.create_dataset("scalars", data=json.dumps(scalars))
         f.create_dataset("particles/key", data=particles["key"])
         f.create_dataset("particles/y", data=particles["y"])
         if "evaluated" in particles:
@@ -134,7 +136,7 @@ def read(folder: Path, scene: Scene) -> Checkpoint:
     try:
         with h5py.File(path, "r") as f:
             stored = json.loads(f.attrs["fingerprint"])
-            scalars = json.loads(f.attrs["scalars"])
+            scalars = json.loads(f["scalars"][()] if "scalars" in f else f.attrs["scalars"])
             key = np.asarray(f["particles/key"][...], dtype=np.int64)
             y = np.asarray(f["particles/y"][...], dtype=np.float64)
             evaluated = (np.asarray(f["particles/evaluated"][...], dtype=np.float64)

@@ -279,14 +279,22 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
     cells = (output.ParticleSeries(comm, out, "elements", cells=True, resume_until=until)
              if model.elements is not None else None)
 
+    # The energy error against simulated and solve time, one entry per frame (the
+    # earlier legs' entries come back with a restart).
+    history: list[dict[str, float]] = [] if ckpt is None else [
+        e for e in ckpt.scalars.get("energy_history", [])
+        if e["time_us"] <= float(ckpt.scalars["time_us"])]
+
     def write_frame(y: np.ndarray, next_frame: float) -> None:
         series.write(integ.time, model.particles.key, frame_fields(sim, y))
         if cells is not None and model.elements is not None:
             cells.write(integ.time, *model.elements.frame(np.ascontiguousarray(y[:, :3])))
         now = time.perf_counter()
+        solve_s = before["solve_s"] + now - solve0
+        history.append(_history_entry(sim, y, start, solve_s))
         _write_checkpoint(sim, out, y, start=start, next_frame=next_frame,
                           before={**before, "wall_s": before["wall_s"] + now - wall0,
-                                  "solve_s": before["solve_s"] + now - solve0})
+                                  "solve_s": solve_s}, history=history)
 
     y = integ.state()
     integ.evaluate()
@@ -353,6 +361,7 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
                        wall_s=before["wall_s"] + time.perf_counter() - wall0, status=status,
                        diagnosis=diagnosis)
     summary["legs"] = before["legs"] + 1
+    summary["energy_history"] = history
     if finished:
         _picture(sim, out, y)
     output.write_summary(comm, out / "summary.json", summary)
@@ -378,8 +387,18 @@ def _element_totals(sim: Simulation) -> dict[str, Any]:
         for k, row in enumerate(counts) if any(row)}}
 
 
+def _history_entry(sim: Simulation, y: np.ndarray, start: dict[str, Any],
+                   solve_s: float) -> dict[str, float]:
+    """One frame's entry of the energy history; collective (the state's totals)."""
+    now = _totals(sim, y)
+    return {"time_us": sim.integrator.time, "steps": sim.integrator.steps, "solve_s": solve_s,
+            "kinetic": now["kinetic"], "internal": now["internal"],
+            "energy_rel_error": abs(now["total"] - start["total"]) / abs(start["total"])}
+
+
 def _write_checkpoint(sim: Simulation, out: Path, y: np.ndarray, *, start: dict[str, Any],
-                      next_frame: float, before: dict[str, Any]) -> None:
+                      next_frame: float, before: dict[str, Any],
+                      history: list[dict[str, float]]) -> None:
     """The checkpoint of state y (just written as a frame); collective."""
     model, integ = sim.model, sim.integrator
     comm = model.comm
@@ -397,6 +416,7 @@ def _write_checkpoint(sim: Simulation, out: Path, y: np.ndarray, *, start: dict[
         "failed_by_cause": totals.get("failed_by_cause"),
         "max_tension": comm.allreduce(el.max_tension if el is not None else 0.0, op=MPI.MAX),
         "wall_s": before["wall_s"], "solve_s": before["solve_s"], "legs": before["legs"] + 1,
+        "energy_history": history,
     }
     checkpoint.write(comm, out, scene=sim.scene, key=model.particles.key, y=y,
                      evaluated=integ.evaluated_state,

@@ -93,3 +93,26 @@ def test_restart_refuses_another_scene_or_a_folder_without_checkpoint(legs, tmp_
         read(tmp_path, scene(*param))
     longer = dataclasses.replace(scene(*param), end_time=5.0)  # the end time may change
     assert read(parts, longer).scalars["steps"] == 60
+
+
+def test_energy_history_carries_through_the_restart(legs):
+    whole, parts, first, second, _ = legs
+    a = json.loads((whole / "summary.json").read_text())
+    history = {round(e["time_us"], 12): e for e in second["energy_history"]}
+    # One entry per frame, the earlier leg's kept; the last is the summary's error.
+    times_b = frames(parts)[0]
+    assert sorted(history) == sorted({round(t, 12) for t in times_b})
+    assert history[0.0]["energy_rel_error"] == 0.0 and history[0.0]["steps"] == 0
+    last = second["energy_history"][-1]
+    assert last["steps"] == 60
+    assert last["energy_rel_error"] == pytest.approx(second["energy_rel_error"], rel=1e-12)
+    assert last["kinetic"] == pytest.approx(second["kinetic_final"], rel=1e-12)
+    for e in a["energy_history"]:  # the unbroken run's frames: the same errors
+        b = history[round(e["time_us"], 12)]
+        assert b["steps"] == e["steps"]
+        assert b["energy_rel_error"] == pytest.approx(e["energy_rel_error"], rel=1e-6,
+                                                      abs=1e-13)
+    for series in (a["energy_history"], second["energy_history"]):
+        for earlier, later in zip(series, series[1:], strict=False):
+            assert later["time_us"] > earlier["time_us"]
+            assert later["solve_s"] >= earlier["solve_s"] >= 0.0
