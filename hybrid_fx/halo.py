@@ -116,27 +116,8 @@ class SpatialHalo:
 
     def _alltoallv(self, blocks: list[np.ndarray], rcounts: np.ndarray | None = None
                    ) -> list[np.ndarray]:
-        """Send blocks[q] to rank q; return what each rank sent here (collective).
-
-        ``rcounts``: the rows each rank sends here, where known (the halo's own lists);
-        None exchanges them first.
-        """
-        comm = self.comm
-        counts = np.array([b.shape[0] for b in blocks], dtype=np.int64)
-        if rcounts is None:
-            rcounts = np.array(comm.alltoall(counts.tolist()), dtype=np.int64)
-        tail = blocks[0].shape[1:] if blocks else ()
-        width = int(np.prod(tail)) if tail else 1
-        dtype = blocks[0].dtype
-        sendbuf = np.ascontiguousarray(np.concatenate(blocks)) if counts.sum() else \
-            np.empty((0, *tail), dtype)
-        recvbuf = np.empty((int(rcounts.sum()), *tail), dtype)
-        sc, rc = counts * width, rcounts * width
-        sd = np.concatenate([[0], np.cumsum(sc)[:-1]])
-        rd = np.concatenate([[0], np.cumsum(rc)[:-1]])
-        comm.Alltoallv([sendbuf, (sc, sd)], [recvbuf, (rc, rd)])
-        splits = np.cumsum(rcounts)[:-1]
-        return np.split(recvbuf, splits)
+        """:func:`alltoallv_rows` on this halo's communicator; collective."""
+        return alltoallv_rows(self.comm, blocks, rcounts)
 
     def exchange(self, owned: npt.NDArray) -> npt.NDArray:
         """Halo rows of a per-particle array: owned rows (n, ...) in, (num_ghosts, ...) out.
@@ -161,3 +142,27 @@ class SpatialHalo:
         blocks = [np.concatenate([c[s] for c in columns], axis=1) if s.size else
                   np.empty((0, width)) for s in self._send]
         return np.concatenate(self._alltoallv(blocks, self._recv_counts))
+
+
+def alltoallv_rows(comm: MPI.Comm, blocks: list[np.ndarray],
+                   rcounts: np.ndarray | None = None) -> list[np.ndarray]:
+    """Send blocks[q] (rows of one shape and dtype) to rank q; what each rank sent here.
+
+    Collective. ``rcounts``: the rows each rank sends here, where known (a halo's own
+    lists); None exchanges them first.
+    """
+    counts = np.array([b.shape[0] for b in blocks], dtype=np.int64)
+    if rcounts is None:
+        rcounts = np.empty(comm.size, dtype=np.int64)
+        comm.Alltoall(counts, rcounts)
+    tail = blocks[0].shape[1:] if blocks else ()
+    width = int(np.prod(tail)) if tail else 1
+    dtype = blocks[0].dtype
+    sendbuf = np.ascontiguousarray(np.concatenate(blocks)) if counts.sum() else \
+        np.empty((0, *tail), dtype)
+    recvbuf = np.empty((int(rcounts.sum()), *tail), dtype)
+    sc, rc = counts * width, rcounts * width
+    sd = np.concatenate([[0], np.cumsum(sc)[:-1]])
+    rd = np.concatenate([[0], np.cumsum(rc)[:-1]])
+    comm.Alltoallv([sendbuf, (sc, sd)], [recvbuf, (rc, rd)])
+    return np.split(recvbuf, np.cumsum(rcounts)[:-1])

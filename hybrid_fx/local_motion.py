@@ -29,6 +29,7 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
+from hybrid_fx.halo import alltoallv_rows
 from hybrid_fx.particles.neighbours import _BITS, _cell_keys
 
 #: Columns of a bin's box: displacement min (3) and max (3), velocity min (3) and max (3).
@@ -305,15 +306,6 @@ class LocalMotion:
                 continue
             near = near_box(keys, self.width, lo, hi)
             blocks.append(np.column_stack([keys[near].view(np.float64), box[near]]))
-        counts = np.array([b.shape[0] for b in blocks], dtype=np.int64)
-        rcounts = np.empty(comm.size, dtype=np.int64)
-        comm.Alltoall(counts, rcounts)
-        width = 1 + BOX_WIDTH
-        recv = np.empty((int(rcounts.sum()), width))
-        sc, rc = counts * width, rcounts * width
-        sd = np.concatenate([[0], np.cumsum(sc)[:-1]])
-        rd = np.concatenate([[0], np.cumsum(rc)[:-1]])
-        comm.Alltoallv([np.ascontiguousarray(np.concatenate(blocks)), (sc, sd)],
-                       [recv, (rc, rd)])
+        recv = np.concatenate(alltoallv_rows(comm, blocks))
         got_keys = np.ascontiguousarray(recv[:, 0]).view(np.int64)
         return merge_boxes(keys, box, got_keys, np.ascontiguousarray(recv[:, 1:]))
