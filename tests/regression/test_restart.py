@@ -116,3 +116,19 @@ def test_energy_history_carries_through_the_restart(legs):
         for earlier, later in zip(series, series[1:], strict=False):
             assert later["time_us"] > earlier["time_us"]
             assert later["solve_s"] >= earlier["solve_s"] >= 0.0
+
+
+def test_a_checkpoint_with_its_scalars_in_an_attribute_still_reads(legs, tmp_path):
+    # Checkpoints written before the energy history kept the scalars as an HDF5 attribute
+    # (attributes stop at 64 KiB; a dataset now holds them).
+    import shutil
+
+    _, parts, _, _, param = legs
+    old = tmp_path / "old"
+    old.mkdir()
+    shutil.copy(parts / "checkpoint.h5", old / "checkpoint.h5")
+    with h5py.File(old / "checkpoint.h5", "r+") as f:
+        text = f["scalars"][()]
+        del f["scalars"]
+        f.attrs["scalars"] = text
+    assert read(old, scene(*param)).scalars == read(parts, scene(*param)).scalars
