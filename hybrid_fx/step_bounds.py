@@ -2,9 +2,9 @@
 
 Three bounds, each measured on the state (docs/stability.md):
 
-* **wave** [us]: min over particles of l_i / (c_i + 2 w_i), the compressed spacing
+* **wave** [us]: min over particles of l_i / (c_i + K w_i), the compressed spacing
   l_i = h_i (rho0_i / rho_i)^(1/3) over the sound speed (with the elements' shear stiffness)
-  plus twice the fastest approach of a neighbour within the pair's reach
+  plus K = 3 times the fastest approach of a neighbour within the pair's reach
   (:data:`hybrid_fx.particles.kernels.CLOSING_WEIGHT`). It is multiplied by the Courant
   number.
 * **rate** [us]: 1 / lambda_max of the explicit viscosity (eq 27). The viscous forces are

@@ -33,11 +33,14 @@ from hybrid_fx.threads import chunk, threads_for
 REST_TOLERANCE = 1e-12
 
 
-#: Weight of a neighbour's approach speed w in the wave bound l / (c + 2 w): at a closing
-#: speed well above the sound speed a step may close at most CFL / 2 of a spacing, since
-#: the contact kernel (eq 5) stiffens over that distance (with weight 1, first contact at
-#: 20 km/s reversed pairs within one kick: docs/stability.md).
-CLOSING_WEIGHT = 2.0
+#: Weight K of a neighbour's approach speed w in the wave bound l / (c + K w): at a closing
+#: speed well above the sound speed a step may close at most CFL / K of a spacing. The
+#: contact kernel (eq 5) stiffens over that distance and its force starts with a jump at
+#: first touch, so a run's energy error gathers at its impacts (with weight 1, first
+#: contact at 20 km/s reversed pairs within one kick: docs/stability.md). 3 rather than 2
+#: (2026-12-22): ISCL case 1 at resolution 1 took 6% more steps for a 20% smaller energy
+#: error, the default demo 0.4% more for 6% smaller (docs/performance.md).
+CLOSING_WEIGHT = 3.0
 
 #: Pairs per thread below which a pair kernel runs on one thread (the per-thread sums and
 #: their reduction cost more than they save).
@@ -391,11 +394,11 @@ def particle_step_bounds(h, rho0, rho, c, closing, damping, touching, wave, rate
     """Each owned particle's wave and viscous-rate step bounds [us]; local.
 
     Fills ``wave`` and ``rate`` (one per owned particle, their length sets how many):
-    wave_i = l_i / (c_i + 2 w_i), with the compressed spacing l_i = h_i (rho0_i/rho_i)^(1/3),
-    the sound speed c_i and the fastest approach w_i of a listed neighbour; the sound speed
-    counts only where ``touching_i`` > 0 (the particle has a pair carrying a force or an
-    intact element: a free particle carries no wave, whatever its temperature, and only its
-    approach to others bounds its step); and
+    wave_i = l_i / (c_i + K w_i) (K = :data:`CLOSING_WEIGHT`), with the compressed spacing
+    l_i = h_i (rho0_i/rho_i)^(1/3), the sound speed c_i and the fastest approach w_i of a
+    listed neighbour; the sound speed counts only where ``touching_i`` > 0 (the particle
+    has a pair carrying a force or an intact element: a free particle carries no wave,
+    whatever its temperature, and only its approach to others bounds its step); and
     rate_i = 1 / (2 damping_i), row i of the Gershgorin bound on the inverse of the
     viscosity's largest rate (:mod:`hybrid_fx.step_bounds`). Either is inf where nothing
     bounds it. Their minima are the global step's bounds; per particle they are what step

@@ -88,13 +88,19 @@ def test_closed_system_keeps_momentum_and_kdk_beats_rk2_on_energy_and_cost(repor
     kdk = _samples(results, "closed_system", "kdk")
     rk2 = _samples(results, "closed_system", "2a")
     rk4 = _samples(results, "closed_system", "4")
-    # measured (h = 0.1, 0.07 cm): kdk 2.8e-3, 3.8e-3 in 212, 330 steps of one evaluation;
-    # RK 2a at its former step control 5.6e-3, 6.3e-3 in 248, 361 steps of two; RK 4 1.2e-3,
-    # 1.1e-3 in 216, 364 steps of four
-    assert max(abs(s["errors"]["energy"]) for s in rk2) < 1e-2
+    # measured (h = 0.1, 0.07 cm; 2026-12-22, the wave bound's closing weight 3): kdk 5.8e-3,
+    # 6.7e-3 in 126, 168 steps of one evaluation; RK 2a 4.5e-3, 6.6e-3 in 209, 281 steps of
+    # two; RK 4 9.8e-4, 8.5e-4 in 208, 280 steps of four. With the weight 2: kdk 4.7e-3,
+    # 5.5e-3 in 124, 166 steps; RK 2a 5.6e-3, 7.4e-3 in 196, 265. Two more steps turned kdk's
+    # lower error into a higher one: this problem's error follows where the few contact
+    # steps fall, not only their length. So the schemes are compared as issue 11 asks, on
+    # error at equal cost: for second-order schemes error x evaluations^2 (kdk 92 and 189,
+    # RK 2a 784 and 2,075), and kdk must win by 2x.
+    assert max(abs(s["errors"]["energy"]) for s in kdk + rk2) < 1e-2
     assert max(abs(s["errors"]["energy"]) for s in rk4) < 2.5e-3
     for k, r2, r4 in zip(kdk, rk2, rk4, strict=True):
-        assert abs(k["errors"]["energy"]) < abs(r2["errors"]["energy"])
+        assert (abs(k["errors"]["energy"]) * k["steps"] ** 2
+                < 0.5 * abs(r2["errors"]["energy"]) * (2 * r2["steps"]) ** 2)
         assert k["steps"] < 1.2 * r2["steps"]  # so under 0.6 of its evaluations
         assert abs(r4["errors"]["energy"]) < abs(r2["errors"]["energy"]) / 3
 

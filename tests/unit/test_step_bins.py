@@ -74,7 +74,8 @@ def test_particle_bounds_are_the_formulas_and_their_minima_the_global_step():
     kernels.particle_step_bounds(h, rho0, rho, c, closing, damping, np.ones(n), wave, rate)
     ell = h * (rho0 / rho) ** (1 / 3)
     with np.errstate(divide="ignore"):
-        np.testing.assert_allclose(wave[1:], ell[1:] / (c[1:] + 2 * closing[1:]), rtol=1e-14)
+        np.testing.assert_allclose(
+            wave[1:], ell[1:] / (c[1:] + kernels.CLOSING_WEIGHT * closing[1:]), rtol=1e-14)
         assert wave[0] == np.inf and np.all(rate[:3] == np.inf)
         np.testing.assert_allclose(rate[3:], 1 / (2 * damping[3:]), rtol=1e-14)
     policy = StepPolicy(cfl=0.4, rate_interval=1.0, viscous_safety=0.6)

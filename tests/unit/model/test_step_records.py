@@ -5,6 +5,7 @@ import pytest
 from mpi4py import MPI
 
 from hybrid_fx.model import BoundInputs, ParticleStepBounds
+from hybrid_fx.particles.kernels import CLOSING_WEIGHT
 from hybrid_fx.step_bounds import StepPolicy
 
 SKIN = 0.01  # [cm]
@@ -35,7 +36,7 @@ def test_the_global_bounds_are_the_minima_over_particles_and_ranks():
     given = inputs(n, rng)
     part.record(given, travel=0.3 + 0.1 * comm.rank)
     ell = h * (rho0 / given.rho) ** (1 / 3)
-    wave = ell / (given.c + 2.0 * given.closing)
+    wave = ell / (given.c + CLOSING_WEIGHT * given.closing)
     np.testing.assert_allclose(part.wave, wave, rtol=1e-15)
     np.testing.assert_allclose(part.rate, 1.0 / (2.0 * given.damping), rtol=1e-15)
     b = part.take(comm)

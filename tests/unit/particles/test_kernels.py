@@ -156,7 +156,8 @@ def test_only_pairs_that_carry_a_force_mark_their_particles_as_touching():
     # Given a contact pair inside eq 5's support (0, 1), one approaching from just outside it
     # but within the kernel reach (2, 3), and a lone particle (4), all hot (large sound
     # speed), When the pair forces run, Then only 0 and 1 are touching; 2 and 3 still see
-    # each other's approach (closing), so their wave bound is l / (2 w) and the lone
+    # each other's approach (closing), so their wave bound is l / (K w) (K the closing
+    # weight) and the lone
     # particle's is unbounded, however hot.
     h = np.full(5, 0.02)
     x = np.array([[0.0, 0, 0], [0.035, 0, 0], [1.0, 0, 0], [1.042, 0, 0], [3.0, 0, 0]])
@@ -179,7 +180,7 @@ def test_only_pairs_that_carry_a_force_mark_their_particles_as_touching():
     kernels.particle_step_bounds(h, rho, rho, np.full(n, 2.0), closing, damping, touching,
                                  wave, rate)
     np.testing.assert_allclose(wave[:2], h[:2] / 2.0)  # touching, at rest: l / c
-    np.testing.assert_allclose(wave[2:4], h[2:4] / (2 * 0.1))
+    np.testing.assert_allclose(wave[2:4], h[2:4] / (kernels.CLOSING_WEIGHT * 0.1))
     assert wave[4] == np.inf
 
 
