@@ -102,7 +102,7 @@ class SpatialHalo:
             near = np.all((centres >= boxes[q, :3] - 2 * r) & (centres <= boxes[q, 3:] + 2 * r),
                           axis=1)
             outgoing.append(keys[near])
-        incoming = self._alltoallv(outgoing)
+        incoming = alltoallv_rows(comm, outgoing)
         send = []
         for q in range(size):
             bins = np.sort(incoming[q])
@@ -114,11 +114,6 @@ class SpatialHalo:
         self._send = send
         self._recv_counts = np.array(comm.alltoall([s.size for s in send]), dtype=np.int64)
 
-    def _alltoallv(self, blocks: list[np.ndarray], rcounts: np.ndarray | None = None
-                   ) -> list[np.ndarray]:
-        """:func:`alltoallv_rows` on this halo's communicator; collective."""
-        return alltoallv_rows(self.comm, blocks, rcounts)
-
     def exchange(self, owned: npt.NDArray) -> npt.NDArray:
         """Halo rows of a per-particle array: owned rows (n, ...) in, (num_ghosts, ...) out.
 
@@ -127,7 +122,7 @@ class SpatialHalo:
         if self.comm.size == 1:
             return owned[:0].copy()
         blocks = [np.ascontiguousarray(owned[s]) for s in self._send]
-        return np.concatenate(self._alltoallv(blocks, self._recv_counts))
+        return np.concatenate(alltoallv_rows(self.comm, blocks, self._recv_counts))
 
     def exchange_columns(self, columns: list[npt.NDArray[np.float64]]
                          ) -> npt.NDArray[np.float64]:
@@ -141,7 +136,7 @@ class SpatialHalo:
             return np.empty((0, width))
         blocks = [np.concatenate([c[s] for c in columns], axis=1) if s.size else
                   np.empty((0, width)) for s in self._send]
-        return np.concatenate(self._alltoallv(blocks, self._recv_counts))
+        return np.concatenate(alltoallv_rows(self.comm, blocks, self._recv_counts))
 
 
 def alltoallv_rows(comm: MPI.Comm, blocks: list[np.ndarray],

@@ -281,9 +281,9 @@ def run(comm: MPI.Comm, scene: Scene, out: Path, *, overwrite: bool = False,
 
     # The energy error against simulated and solve time, one entry per frame (the
     # earlier legs' entries come back with a restart).
-    history: list[dict[str, float]] = [] if ckpt is None else [
-        e for e in ckpt.scalars.get("energy_history", [])
-        if e["time_us"] <= float(ckpt.scalars["time_us"])]
+    # The checkpoint is written right after its frame's entry, so its history ends there.
+    history: list[dict[str, float]] = (
+        [] if ckpt is None else list(ckpt.scalars.get("energy_history", [])))
 
     def write_frame(y: np.ndarray, next_frame: float) -> None:
         series.write(integ.time, model.particles.key, frame_fields(sim, y))
@@ -389,11 +389,11 @@ def _element_totals(sim: Simulation) -> dict[str, Any]:
 
 def _history_entry(sim: Simulation, y: np.ndarray, start: dict[str, Any],
                    solve_s: float) -> dict[str, float]:
-    """One frame's entry of the energy history; collective (the state's totals)."""
-    now = _totals(sim, y)
+    """One frame's entry of the energy history; collective (the state's energies)."""
+    kinetic, internal = sim.model.energies(y)
     return {"time_us": sim.integrator.time, "steps": sim.integrator.steps, "solve_s": solve_s,
-            "kinetic": now["kinetic"], "internal": now["internal"],
-            "energy_rel_error": abs(now["total"] - start["total"]) / abs(start["total"])}
+            "kinetic": kinetic, "internal": internal,
+            "energy_rel_error": abs(kinetic + internal - start["total"]) / abs(start["total"])}
 
 
 def _write_checkpoint(sim: Simulation, out: Path, y: np.ndarray, *, start: dict[str, Any],
