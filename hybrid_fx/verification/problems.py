@@ -95,10 +95,13 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
     k, g, rho = ALUMINIUM.bulk_modulus, ALUMINIUM.shear_modulus, ALUMINIUM.density
     if geometry == "uniaxial":
         expected = float(np.sqrt((k + 4 / 3 * g) / rho))
-        thickness, size, planes, column = 1.2, 1.6, (-0.15, -0.45), 0.15
+        thickness, size, planes, column, tail = 1.2, 1.6, (-0.15, -0.45), 0.15, 0.15
     elif geometry == "bar":
         expected = float(np.sqrt(9 * k * g / (3 * k + g) / rho))
-        thickness, size, planes, column = 5.0, 0.2, (-0.8, -2.3), 1.0
+        # The bar's front is spread (dispersion): run until just before the far end's
+        # reflection reaches the second plane (2.7 cm of travel; 2.55 here), so that it passes the
+        # arrival levels there.
+        thickness, size, planes, column, tail = 5.0, 0.2, (-0.8, -2.3), 1.0, 0.25
     else:
         raise ValueError(f"geometry: expected 'uniaxial' or 'bar', given {geometry!r}")
     wall0 = time.perf_counter()
@@ -118,22 +121,16 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
     times: list[float] = []
     means: list[list[float]] = [[], []]
     watch = _watch(sim)
-    while integ.time < (abs(planes[1]) + 0.15) / expected:
+    while integ.time < (abs(planes[1]) + tail) / expected:
         watch(integ.step())
         v = -integ.state()[:, 5] / ps.mass
         times.append(integ.time)
         for j, sel in enumerate(near):
             means[j].append(comm.allreduce(float(v[sel].sum()))
                             / comm.allreduce(int(sel.sum())))
-    t = np.array(times)
-    arrivals = []
-    for m in map(np.array, means):
-        j = int(np.argmax(m > WAVE_SPEED / 4))
-        if j == 0:
-            raise RuntimeError("the wave never reached a measuring plane")
-        arrivals.append(t[j - 1] + (WAVE_SPEED / 4 - m[j - 1]) * (t[j] - t[j - 1])
-                        / (m[j] - m[j - 1]))
+    arrivals = [front_arrival(np.array(times), np.array(m), WAVE_SPEED / 2) for m in means]
     speed = (planes[0] - planes[1]) / (arrivals[1] - arrivals[0])
+    t = np.array(times)
     # Particle velocity behind the front (V/2): the first plane's mean once the front has
     # passed it by four cells, to the end (without linear viscosity the plateau rings).
     after = t > arrivals[0] + 4 * cell_size / expected
@@ -145,6 +142,42 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
                    {"speed": speed / expected - 1.0,
                     "stress_jump": jump / (rho * expected * WAVE_SPEED / 2) - 1.0},
                    steps=integ.steps, expected_speed=expected)
+
+
+#: Fractions of the plateau whose first crossings a front's arrival averages, centred on
+#: the half (the level a single reading would take). The front rises in a staircase (the
+#: lattice's layers take the load in turn), so one level's crossing jumps by up to a step
+#: as the step changes: the uniaxial wave at 0.5 mm read -2.6% to +1.0% with the half
+#: level alone over CFL 0.27-0.44 (old and new schemes), -1.4% to -2.7% with these five
+#: (-1.5% to -2.1% over CFL 0.36-0.44 with today's default; docs/verification.md). The spread front makes the reading depend on the
+#: levels (0.2-0.6 read -0.3%), hence levels symmetric about the half.
+ARRIVAL_LEVELS = tuple(np.linspace(0.3, 0.7, 5))
+
+
+def front_arrival(t: np.ndarray, v: np.ndarray, plateau: float) -> float:
+    """The time a rising front reaches a plane: the mean first crossing of ARRIVAL_LEVELS.
+
+    Args:
+        t: Sample times [us], increasing.
+        v: The plane's mean particle velocity at those times [cm/us], starting below
+            every level.
+        plateau: The velocity behind the front [cm/us].
+
+    Returns:
+        The mean over the levels of the time, interpolated linearly between samples, at
+        which ``v`` first exceeds ``level * plateau`` [us].
+
+    Raises:
+        RuntimeError: ``v`` never reaches a level, or starts above it.
+    """
+    times = []
+    for level in ARRIVAL_LEVELS:
+        target = level * plateau
+        j = int(np.argmax(v > target))
+        if j == 0:
+            raise RuntimeError("the wave never reached a measuring plane")
+        times.append(t[j - 1] + (target - v[j - 1]) * (t[j] - t[j - 1]) / (v[j] - v[j - 1]))
+    return float(np.mean(times))
 
 
 def uniform_compression(comm: MPI.Comm, cell_size: float, *, stretch: float = 0.9,

@@ -3,7 +3,8 @@
 A velocity step inside one aluminium body (the upper half set moving at 20 m/s towards the
 lower half: a Riemann problem with no gap to close) launches an elastic compression wave; its
 speed is the distance between two planes over the difference of the times at which their mean
-particle velocity passes half the plateau (V/4). The measurement is
+particle velocity reaches the plateau (V/2): the mean first crossing of 20% to 80% of it
+(``front_arrival``). The measurement is
 :func:`hybrid_fx.verification.problems.elastic_wave` (also run by ``hybrid-fx verify``); the
 geometry of each case is described there. Linear viscosity off: the pulse is elastic.
 """
@@ -20,14 +21,15 @@ K, G, RHO = ALUMINIUM.bulk_modulus, ALUMINIUM.shear_modulus, ALUMINIUM.density
 
 def test_uniaxial_strain_wave_travels_at_the_longitudinal_speed():
     # 0.5 mm cells, 1.6 cm wide: sqrt((K + 4/3 G)/rho) = 6.51 km/s; particles alone would
-    # give sqrt(K/rho). Measured +0.3%.
+    # give sqrt(K/rho). Measured -1.6% (-1.5% to -2.1% over CFL 0.36-0.44).
     r = elastic_wave(MPI.COMM_WORLD, 0.05, geometry="uniaxial")
     assert r["expected_speed"] == pytest.approx(np.sqrt((K + 4 / 3 * G) / RHO))
     assert abs(r["errors"]["speed"]) < 0.03
 
 
 def test_slender_bar_wave_travels_at_sqrt_e_over_rho():
-    # A 2 mm square bar, 5 cm long, 0.5 mm cells: sqrt(E/rho) = 5.20 km/s. Measured -1.4%.
+    # A 2 mm square bar, 5 cm long, 0.5 mm cells: sqrt(E/rho) = 5.20 km/s. Measured -1.3%
+    # (+0.9%, -0.8%, -1.3% at 0.7, 0.4, 0.33 mm).
     r = elastic_wave(MPI.COMM_WORLD, 0.05, geometry="bar")
     young = 9 * K * G / (3 * K + G)
     assert r["expected_speed"] == pytest.approx(np.sqrt(young / RHO))

@@ -57,19 +57,19 @@ def test_the_affine_corrected_density_removes_the_kernels_uniaxial_error(report)
     assert abs(grad["errors"]["shock_speed"]) < abs(kernel["errors"]["shock_speed"]) / 3
 
 
-def test_elastic_wave_speed_and_stress_jump_converge(report):
+def test_elastic_wave_speed_and_stress_jump_within_their_bands(report):
     _, results = report
     coarse, fine = _samples(results, "elastic_uniaxial")
-    # Where the ringing front crosses a quarter of the jump moves with the step: at 0.5 mm
-    # the speed error was +0.3% with RK 2a at CFL 0.3 and -2.9% at CFL 0.15 (code before the
-    # kick-drift-kick default), -2.9%, -1.4% and -2.4% with kick-drift-kick at CFL 0.5, 0.3
-    # and 0.15. So the bound is that band, not the one step's luck, and two such points
-    # give no order. Measured now (2026-12-16): speed +2.9% at 0.7 mm, -1.8% at 0.5 mm;
-    # stress jump -7.1%, -1.6% (at half the step, +1.9% and +0.4%: the ringing plateau).
-    assert abs(coarse["errors"]["speed"]) < 0.035
+    # The arrival is the mean crossing of 30-70% of the plateau (front_arrival); over CFL
+    # 0.36-0.44 (2026-12-22) it read +1.5% to +2.8% at 0.7 mm and -1.5% to -2.1% at 0.5 mm
+    # (the half level alone: -2.4% to +0.4% at 0.5 mm). The stress jump is the first plane's
+    # mean behind the front, which rings without linear viscosity: -1.8% to +0.9% at 0.5 mm,
+    # -1.0% to -10.1% at 0.7 mm over the same CFLs, so two such points give no order. The
+    # particles alone would carry the bulk wave, sqrt(K / rho): 18% slow.
+    assert abs(coarse["errors"]["speed"]) < 0.045
     assert abs(fine["errors"]["speed"]) < 0.035
     assert abs(fine["errors"]["stress_jump"]) < 0.03
-    assert abs(fine["errors"]["stress_jump"]) < abs(coarse["errors"]["stress_jump"])
+    assert abs(coarse["errors"]["stress_jump"]) < 0.13
 
 
 def test_uniform_compression_reads_the_eos_exactly(report):
