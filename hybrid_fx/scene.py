@@ -76,6 +76,11 @@ CURVED_BODIES = ("lattice", "blocks")
 #: be exact under every affine deformation with the same F (docs/method.md).
 DENSITY_MODELS = ("kernel", "deformation_gradient", "affine_corrected")
 
+#: Where bodies meet (numerics.contact_surface): eq 5 between every pair of particles of two
+#: bodies, from 2 h apart; or at their cells' faces, boundary corners of two bodies that
+#: together make one whole corner passing to coincidence (hybrid_fx.particles.cell_faces).
+CONTACT_SURFACES = ("particles", "cell_faces")
+
 #: Where the viscosity (eq 27) acts (numerics.viscosity_update): as forces in the rates, with
 #: the viscous rate bound on the step, or as a limited pair relaxation within each kick of
 #: kick-drift-kick, with no bound (hybrid_fx.particles.viscous_relaxation).
@@ -98,6 +103,12 @@ class Numerics:
         contact_stiffening: gamma of the stiffened eq 5 kernel, g(q) = (1 - q)
             + gamma (1/q - 1)^2 / 2 at q = r / 2h [-] (0, the default: eq 5 as printed;
             :func:`hybrid_fx.particles.kernels.contact_shape`, docs/method.md).
+        contact_surface: Where bodies meet, one of :data:`CONTACT_SURFACES`: "particles"
+            (the default: eq 5 between every pair of particles of two bodies, so contact
+            starts 2 h apart, 0.87 of a cell before the cells touch) or "cell_faces"
+            (boundary corners of two bodies whose cells number at most eight together take
+            no eq 5 term and may meet as one corner, as the cells' faces do;
+            :mod:`hybrid_fx.particles.cell_faces`, docs/method.md).
         max_steps: Upper bound on steps; the run stops with an error when reached.
         energy_alarm: Relative drift of the total energy at which the run stops as diverged
             (checked every 100 steps; 0 turns the check off) [-].
@@ -123,6 +134,7 @@ class Numerics:
     viscosity_quadratic: float = 1.0
     conduction: float = 0.1
     contact_stiffening: float = 0.0
+    contact_surface: str = "particles"
     max_steps: int = 1_000_000
     energy_alarm: float = 0.25
     density: str = "affine_corrected"
@@ -482,6 +494,10 @@ def _numerics(r: _Reader, data: Any) -> Numerics:
             vals[key] = r.string(value, path)
             if vals[key] not in VISCOSITY_UPDATES:
                 raise r.fail(path, f"one of {list(VISCOSITY_UPDATES)}", value)
+        elif key == "contact_surface":
+            vals[key] = r.string(value, path)
+            if vals[key] not in CONTACT_SURFACES:
+                raise r.fail(path, f"one of {list(CONTACT_SURFACES)}", value)
         elif key in ("cfl", "viscous_safety"):
             vals[key] = float(r.number(value, path, 1e-6, 1.0))
         elif key == "max_steps":
@@ -600,7 +616,8 @@ def _cell_size(r: _Reader, data: Any, thinnest: float) -> float:
 def load_scene(path: str | Path, *, end_time: str | None = None,
                cells_through_thinnest: int | None = None,
                cell_size: str | None = None, density: str | None = None,
-               viscosity_update: str | None = None, eos: list[str] | None = None) -> Scene:
+               viscosity_update: str | None = None, contact_surface: str | None = None,
+               eos: list[str] | None = None) -> Scene:
     """Read and validate a scene file; local, no collectives.
 
     Args:
@@ -611,6 +628,7 @@ def load_scene(path: str | Path, *, end_time: str | None = None,
             "2 mm"); not together with ``cells_through_thinnest``.
         density: Replaces ``numerics.density``, validated the same way.
         viscosity_update: Replaces ``numerics.viscosity_update``, validated the same way.
+        contact_surface: Replaces ``numerics.contact_surface``, validated the same way.
         eos: ``"MATERIAL=KIND"`` items, each setting ``materials.MATERIAL.eos`` (a library
             material not in the file is added with itself as its base), validated the same way.
 
@@ -636,7 +654,8 @@ def load_scene(path: str | Path, *, end_time: str | None = None,
         data["resolution"] = {"cells_through_thinnest": cells_through_thinnest, **keep}
     if cell_size is not None:
         data["resolution"] = {"cell_size": cell_size, **keep}
-    for key, value in (("density", density), ("viscosity_update", viscosity_update)):
+    for key, value in (("density", density), ("viscosity_update", viscosity_update),
+                       ("contact_surface", contact_surface)):
         if value is not None:
             num = data.setdefault("numerics", {})
             if isinstance(num, dict):

@@ -40,6 +40,8 @@ def _parser() -> argparse.ArgumentParser:
                         "affine_corrected")
     r.add_argument("--viscosity-update", default=None, metavar="WHERE",
                    help="override numerics.viscosity_update: rates or kick")
+    r.add_argument("--contact-surface", default=None, metavar="WHERE",
+                   help="override numerics.contact_surface: particles or cell_faces")
     r.add_argument("--eos", action="append", default=None, metavar="MATERIAL=KIND",
                    help="override a material's EOS: mie_gruneisen, linear or tillotson, e.g. "
                         "'aluminium=tillotson' (repeat for several materials)")
@@ -162,7 +164,7 @@ def _run(args: argparse.Namespace) -> int:
         scene = load_scene(args.scene, end_time=args.end_time,
                            cells_through_thinnest=args.resolution, cell_size=args.cell_size,
                            density=args.density, viscosity_update=args.viscosity_update,
-                           eos=args.eos)
+                           contact_surface=args.contact_surface, eos=args.eos)
         petsc = _petsc_options(args.petsc)
         if args.steps is not None and args.steps < 1:
             raise ValueError(f"--steps: expected a positive integer, given {args.steps}")

@@ -58,6 +58,8 @@ class Simulation:
         }[self.model.density_model.form]
         if self.model.density_model.contact_stiffening > 0:
             density += f", eq 5 stiffened (gamma = {self.model.density_model.contact_stiffening:g})"
+        if self.model.density_model.contact_surface == "cell_faces":
+            density += ", bodies meet at their cells' faces"
         terms = [density, "particle pressure forces dU0/dc", *eos]
         d = self.model.dissipation
         if d.linear > 0 or d.quadratic > 0:
@@ -99,7 +101,8 @@ def set_up(comm: MPI.Comm, scene: Scene, *, petsc_options: dict[str, str] | None
                           dissipation=Dissipation(num.viscosity_linear,
                                                   num.viscosity_quadratic, num.conduction),
                           density=num.density, viscosity_update=num.viscosity_update,
-                          contact_stiffening=num.contact_stiffening)
+                          contact_stiffening=num.contact_stiffening,
+                          contact_surface=num.contact_surface)
     velocities = np.array([b.velocity.vector for b in scene.bodies])[particles.body]
     y0 = model.initial_state(velocities)
     integ = Integrator(comm, model, y0, scheme=num.scheme, cfl=num.cfl,

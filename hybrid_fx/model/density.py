@@ -21,9 +21,9 @@ import numpy as np
 import numpy.typing as npt
 
 from hybrid_fx.neighbourhood import Neighbourhood
-from hybrid_fx.particles import deformation, kernels
+from hybrid_fx.particles import cell_faces, deformation, kernels
 from hybrid_fx.particles.stencil_density import STENCIL_FORMS, StencilDensity, StencilTerms
-from hybrid_fx.scene import DENSITY_MODELS
+from hybrid_fx.scene import CONTACT_SURFACES, DENSITY_MODELS
 
 #: 1/(2 alpha^3) of eq 5: equal pair stiffness of the two kernels at first contact for an
 #: interior BCC particle (nhat = 8, 2 h = rest distance): 3/(8 r0) = beta / (2 h).
@@ -46,14 +46,22 @@ class ParticleDensity:
         form: One of :data:`hybrid_fx.scene.DENSITY_MODELS`.
         contact_stiffening: gamma of the stiffened eq 5 kernel [-] (0: eq 5 as printed;
             :func:`hybrid_fx.particles.kernels.contact_shape`).
+        contact_surface: One of :data:`hybrid_fx.scene.CONTACT_SURFACES` ("cell_faces":
+            :mod:`hybrid_fx.particles.cell_faces`).
     """
 
-    def __init__(self, form: str, *, contact_stiffening: float = 0.0):
+    def __init__(self, form: str, *, contact_stiffening: float = 0.0,
+                 contact_surface: str = "particles"):
         if form not in DENSITY_MODELS:
             raise ValueError(f"density must be one of {DENSITY_MODELS}, got {form!r}")
         if not contact_stiffening >= 0.0:
             raise ValueError(f"contact_stiffening must be >= 0, got {contact_stiffening!r}")
+        if contact_surface not in CONTACT_SURFACES:
+            raise ValueError(f"contact_surface must be one of {CONTACT_SURFACES}, "
+                             f"got {contact_surface!r}")
         self.form = form
+        #: Where bodies meet (:data:`hybrid_fx.scene.CONTACT_SURFACES`).
+        self.contact_surface = contact_surface
         #: gamma of the stiffened eq 5 kernel [-] (0: eq 5 as printed).
         self.contact_stiffening = float(contact_stiffening)
         #: The stencil of the stencil forms, found at rest (None: eq 4, or not yet).
@@ -76,7 +84,10 @@ class ParticleDensity:
             nb.usable = self.stencil.usable
 
     def pairs_built(self, nb: Neighbourhood) -> None:
-        """Mark the reference bonds of a freshly built pair list (stencil forms)."""
+        """Mark a freshly built pair list: corners that meet as one, the reference bonds."""
+        if self.contact_surface == "cell_faces":
+            nb.r0 = cell_faces.meeting_corners(nb.pi, nb.pj, nb.r0, nb.kind, nb.columns[3],
+                                               nb.body)
         if self.stencil is not None:
             nb.r0 = deformation.bonded_pairs(nb.pi, nb.pj, nb.r0, nb.x0, nb.columns[2],
                                              nb.body, nb.usable_local)

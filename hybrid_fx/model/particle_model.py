@@ -62,16 +62,20 @@ class ParticleModel:
             (:meth:`viscous_relaxation`).
         contact_stiffening: gamma of the stiffened eq 5 kernel [-] (0: eq 5 as printed;
             :func:`hybrid_fx.particles.kernels.contact_shape`).
+        contact_surface: Where bodies meet, one of :data:`hybrid_fx.scene.CONTACT_SURFACES`
+            (:mod:`hybrid_fx.particles.cell_faces`).
     """
 
     def __init__(self, comm: MPI.Comm, particles: ParticleSet, materials: list[Material], *,
                  dissipation: Dissipation, strength: bool = True, density: str = "affine_corrected",
-                 viscosity_update: str = "rates", contact_stiffening: float = 0.0):
+                 viscosity_update: str = "rates", contact_stiffening: float = 0.0,
+                 contact_surface: str = "particles"):
         if viscosity_update not in VISCOSITY_UPDATES:
             raise ValueError(f"viscosity_update must be one of {VISCOSITY_UPDATES}, "
                              f"got {viscosity_update!r}")
         #: The reference density (eqs 4 and 5, and the stencil's term).
-        self.density_model = ParticleDensity(density, contact_stiffening=contact_stiffening)
+        self.density_model = ParticleDensity(density, contact_stiffening=contact_stiffening,
+                                             contact_surface=contact_surface)
         self.viscosity_update = viscosity_update
         #: The first non-finite derived field seen (text for the blow-up diagnosis), or "".
         self.first_bad_field = ""

@@ -58,14 +58,16 @@ GAP_CELLS = 1.5
 
 def scene_dict(speed: float, cell_size: float, width: float = WIDTH,
                cfl: float | None = None, density: str | None = None,
-               viscosity_linear: float | None = None) -> dict:
+               viscosity_linear: float | None = None, contact_surface: str | None = None
+               ) -> dict:
     """The scene: target (body 0) below z = 0, flyer above the gap, moving along -z.
 
-    ``cfl``, ``density`` and ``viscosity_linear`` replace those numerics fields (None: the
-    scene defaults).
+    ``cfl``, ``density``, ``viscosity_linear`` and ``contact_surface`` replace those
+    numerics fields (None: the scene defaults).
     """
     gap = GAP_CELLS * cell_size
-    given = {"cfl": cfl, "density": density, "viscosity_linear": viscosity_linear}
+    given = {"cfl": cfl, "density": density, "viscosity_linear": viscosity_linear,
+             "contact_surface": contact_surface}
     numerics = {k: v for k, v in given.items() if v is not None}
     return {
         "scene": {"name": "planar_impact", "end_time": 1.0},
@@ -117,17 +119,20 @@ def _front(col: dict[str, np.ndarray], threshold: float) -> float:
 
 def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = WIDTH,
             cfl: float | None = None, density: str | None = None,
-            viscosity_linear: float | None = None, comm=MPI.COMM_WORLD) -> dict:
+            viscosity_linear: float | None = None, contact_surface: str | None = None,
+            comm=MPI.COMM_WORLD) -> dict:
     """Run the impact at ``speed_km_s`` and return simulated and Rankine-Hugoniot states.
 
     Collective on ``comm``; every rank returns the same dict. Velocities in the dict are
     cm/us, pressures Mbar, densities g/cm3, times s (wall) and us (simulated). ``cfl``
-    replaces the default Courant number, ``density`` the reference-density model and
-    ``viscosity_linear`` the linear viscosity's c_l [-] (None: the scene defaults).
+    replaces the default Courant number, ``density`` the reference-density model,
+    ``viscosity_linear`` the linear viscosity's c_l [-] and ``contact_surface`` where the
+    plates meet (None: the scene defaults).
     """
     wall0 = time.perf_counter()
     v = speed_km_s / 10.0  # cm/us
-    doc = scene_dict(v, cell_size_cm, width_cm, cfl, density, viscosity_linear)
+    doc = scene_dict(v, cell_size_cm, width_cm, cfl, density, viscosity_linear,
+                     contact_surface)
     sim = set_up(comm, parse_scene(doc))
     n_particles = comm.allreduce(sim.model.size_local, op=MPI.SUM)
     up_est = v / 2

@@ -60,8 +60,8 @@ def _watch(sim, start_total: float | None = None):
 
 
 def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
-                  width: float = 1.6, cfl: float | None = None, density: str | None = None
-                  ) -> dict[str, Any]:
+                  width: float = 1.6, cfl: float | None = None, density: str | None = None,
+                  contact_surface: str | None = None) -> dict[str, Any]:
     """Shock speed, pressure, density (particle and lattice) and temperature errors.
 
     "temperature" is the shocked state's below the two contact layers, "contact_temperature"
@@ -70,7 +70,7 @@ def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
     from hybrid_fx.verification.planar import measure
 
     r = measure(speed_km_s=speed_km_s, cell_size_cm=cell_size, width_cm=width, cfl=cfl,
-                density=density, comm=comm)
+                density=density, contact_surface=contact_surface, comm=comm)
     s, ref = r["simulated"], r["rankine_hugoniot"]
     errors = {"shock_speed": r["rel_error"]["shock_speed"],
               "pressure": r["rel_error"]["pressure"],
@@ -149,8 +149,9 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
 #: lattice's layers take the load in turn), so one level's crossing jumps by up to a step
 #: as the step changes: the uniaxial wave at 0.5 mm read -2.6% to +1.0% with the half
 #: level alone over CFL 0.27-0.44 (old and new schemes), -1.4% to -2.7% with these five
-#: (-1.5% to -2.1% over CFL 0.36-0.44 with today's default; docs/verification.md). The spread front makes the reading depend on the
-#: levels (0.2-0.6 read -0.3%), hence levels symmetric about the half.
+#: (-1.5% to -2.1% over CFL 0.36-0.44 with today's default; docs/verification.md). The
+#: spread front makes the reading depend on the levels (0.2-0.6 read -0.3%), hence levels
+#: symmetric about the half.
 ARRIVAL_LEVELS = tuple(np.linspace(0.3, 0.7, 5))
 
 
@@ -271,12 +272,16 @@ def closed_system(comm: MPI.Comm, cell_size: float, *, duration: float = 1.0,
 
 
 def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 1.6,
-          end_time: float = 1.3) -> dict[str, Any]:
+          end_time: float = 1.3, free_flyer: bool = False,
+          contact_surface: str | None = None) -> dict[str, Any]:
     """Peak tension where the release waves of a symmetric impact meet; failed elements.
 
-    One aluminium plate 0.6 cm thick whose upper third (the flyer) moves down at
-    ``speed_m_s``: a symmetric impact with no gap, so no contact kernel between flyer and
-    target (a free flyer's contact is softer than the bulk, docs/elements.md). The releases
+    A 0.2 cm aluminium flyer moving down at ``speed_m_s`` onto a 0.4 cm target. By default
+    both are one plate 0.6 cm thick whose upper third moves: a symmetric impact with no gap,
+    so no contact between flyer and target. With ``free_flyer`` the flyer is a body of its
+    own, 0.9 cells above the target (its corners just beyond eq 5's reach of 0.87 cells),
+    meeting it through the contact that ``contact_surface`` names (None: the scene
+    default); ``end_time`` then counts from the time the cells' faces meet. The releases
     from the two free faces meet 0.2 cm above the lower face near 1 us and put it in tension
     rho0 Us up (up = V/2, 1-D, elastic release); by ``end_time`` [us] the lateral release
     has not reached the central column (|x|, |y| < 1.5 mm) of a plate ``width`` [cm] wide.
@@ -285,15 +290,27 @@ def spall(comm: MPI.Comm, cell_size: float, *, speed_m_s: float, width: float = 
     stress is 0.012 Mbar).
     """
     wall0 = time.perf_counter()
+    speed = speed_m_s * 1e-4  # cm/us
+    if free_flyer:
+        gap = 0.9 * cell_size
+        end_time += gap / speed
+        bodies = [{"type": "plate", "name": "target", "material": "aluminium",
+                   "thickness": 0.4, "size": [width, width], "center": [0, 0, -0.1]},
+                  {"type": "plate", "name": "flyer", "material": "aluminium",
+                   "thickness": 0.2, "size": [width, width], "center": [0, 0, 0.2 + gap],
+                   "velocity": {"speed": f"{speed_m_s} m/s", "direction": [0, 0, -1]}}]
+    else:
+        bodies = [{"type": "plate", "material": "aluminium", "thickness": 0.6,
+                   "size": [width, width], "center": [0, 0, 0]}]
     doc = {"scene": {"end_time": end_time}, "resolution": {"cell_size": cell_size},
-           "bodies": [{"type": "plate", "material": "aluminium", "thickness": 0.6,
-                       "size": [width, width], "center": [0, 0, 0]}]}
-    sim = _sim(comm, doc)
+           "bodies": bodies}
+    sim = _sim(comm, doc, contact_surface=contact_surface)
     integ, ps, terms = sim.integrator, sim.model.particles, sim.model.elements
-    y = integ.state()
-    flyer = ps.x[:, 2] > 0.1
-    y[flyer, 5] = -speed_m_s * 1e-4 * ps.mass[flyer]
-    integ.x.getArray()[:] = y.ravel()
+    if not free_flyer:
+        y = integ.state()
+        flyer = ps.x[:, 2] > 0.1
+        y[flyer, 5] = -speed * ps.mass[flyer]
+        integ.x.getArray()[:] = y.ravel()
     integ.run_until(end_time, on_step=_watch(sim))
     # Each element's historical peak tensile pressure (the state eq 24 reads), so the
     # measurement costs no evaluation of its own; of the intact elements only.

@@ -34,21 +34,24 @@ def last_frame(folder):
                                          "molten_fraction", "vapour_fraction")}
 
 
-@pytest.fixture(scope="module", params=[("kernel", "rates", "mie_gruneisen"),
-                                        ("deformation_gradient", "rates", "mie_gruneisen"),
-                                        ("affine_corrected", "rates", "mie_gruneisen"),
-                                        ("kernel", "kick", "mie_gruneisen"),
-                                        ("affine_corrected", "rates", "tillotson")],
+@pytest.fixture(scope="module",
+                params=[("kernel", "rates", "mie_gruneisen", "particles"),
+                        ("deformation_gradient", "rates", "mie_gruneisen", "particles"),
+                        ("affine_corrected", "rates", "mie_gruneisen", "particles"),
+                        ("kernel", "kick", "mie_gruneisen", "particles"),
+                        ("affine_corrected", "rates", "tillotson", "particles"),
+                        ("affine_corrected", "rates", "mie_gruneisen", "cell_faces")],
                 ids=["kernel", "deformation_gradient", "affine_corrected",
-                     "viscosity_in_kicks", "tillotson"])
+                     "viscosity_in_kicks", "tillotson", "cell_faces"])
 def hundred_steps(request, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("agree")
     out = {}
-    density, viscosity, eos = request.param
+    density, viscosity, eos, contact = request.param
     for ranks in (1, 2):
         done = hybrid_fx(ranks, "run", str(DEMO), "--out", str(tmp / f"r{ranks}"), "--steps",
                          "100", "--no-progress", "--density", density, "--viscosity-update",
-                         viscosity, "--eos", f"aluminium={eos}", cwd=tmp)
+                         viscosity, "--eos", f"aluminium={eos}", "--contact-surface",
+                         contact, cwd=tmp)
         assert done.returncode == 0, done.stderr
         out[ranks] = (json.loads((tmp / f"r{ranks}" / "summary.json").read_text()),
                       last_frame(tmp / f"r{ranks}"))

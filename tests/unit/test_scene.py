@@ -77,6 +77,7 @@ def mutate(path, value):
     (("resolution", "cells_through_thinnest"), 0, "resolution.cells_through_thinnest"),
     (("numerics",), {"cfl": 2.0}, "numerics.cfl"),
     (("numerics",), {"viscosity_update": "implicit"}, "numerics.viscosity_update"),
+    (("numerics",), {"contact_surface": "glue"}, "numerics.contact_surface"),
     # the relaxation lives in kick-drift-kick's kicks: not with a Runge-Kutta scheme
     (("numerics",), {"viscosity_update": "kick", "scheme": "3bs"}, "numerics.viscosity_update"),
     (("materials",), {"al": {"base": "aluminium", "density": 0}}, "materials.al.density"),
@@ -156,3 +157,9 @@ def test_load_scene_viscosity_update_override(tmp_path):
     with pytest.raises(SceneError) as err:
         load_scene(path, viscosity_update="nowhere")
     assert err.value.field == "numerics.viscosity_update" and err.value.file == str(path)
+    assert load_scene(path).numerics.contact_surface == "particles"
+    assert load_scene(path, contact_surface="cell_faces").numerics.contact_surface == \
+        "cell_faces"
+    with pytest.raises(SceneError) as err:
+        load_scene(path, contact_surface="glue")
+    assert err.value.field == "numerics.contact_surface"

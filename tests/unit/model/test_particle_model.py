@@ -63,6 +63,75 @@ def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale, stif
     assert checked == 18
 
 
+def _faces_touching(contact_surface):
+    """The blocks of plate_scene with their faces 0.1 mm apart (a tenth of a cell)."""
+    doc = plate_scene(viscosity_linear=0.0, viscosity_quadratic=0.0, conduction=0.0,
+                      contact_surface=contact_surface)
+    doc["bodies"][1]["center"] = [0, 0, 0.41]
+    return doc
+
+
+def test_bodies_may_start_with_touching_faces_only_where_they_meet_at_cell_faces():
+    # Eq 5 between every pair reaches 2 h = 0.87 cells: faces 0.1 mm apart are refused.
+    # At cell faces the face corners meet as one corner, and the closest pairs that count
+    # (corner on the other body's centre) are sqrt(0.06^2 + 2 0.05^2) = 0.093 cm apart.
+    from hybrid_fx.model.particle_model import InitialContact
+
+    with pytest.raises(InitialContact, match="within the contact kernel's reach"):
+        set_up(MPI.COMM_WORLD, parse_scene(_faces_touching("particles")))
+    set_up(MPI.COMM_WORLD, parse_scene(_faces_touching("cell_faces")))
+
+
+def test_forces_are_the_exact_gradient_where_bodies_meet_at_cell_faces():
+    # Given the blocks with touching faces compressed across them (z by 0.84 about the
+    # interface, x and y by 0.97 and 0.95, jittered): face corners of the two bodies 0.08 mm
+    # apart (no eq 5 term), corners 0.5 mm from the other body's centres (eq 5 on), When U0
+    # is differenced in one particle's coordinates, Then -dU0/dc matches the force to 1e-6.
+    comm = MPI.COMM_WORLD
+    sim = set_up(comm, parse_scene(_faces_touching("cell_faces")))
+    model = sim.model
+    ps = model.particles
+    y = sim.integrator.state()
+    rng = np.random.default_rng(11 + comm.rank)
+    centre = np.array([0, 0, 0.205])
+    y[:, :3] = (centre + np.array([0.97, 0.95, 0.84]) * (y[:, :3] - centre)
+                + rng.normal(0, 1e-4, (ps.size_local, 3)))
+    y[:, 6] = model.entropy_variable(ps.mass * rng.uniform(0, 2e-3, ps.size_local))
+
+    def energy(state):
+        model.rates(0.0, state)
+        return model.energies(state)[1]
+
+    force = model.rates(0.0, y)[:, 3:6]
+    nb = model.nbr
+    xl = nb.local(y[:, :3])
+    r = np.linalg.norm(xl[nb.pi] - xl[nb.pj], axis=1)
+    across = nb.body[nb.pi] != nb.body[nb.pj]
+    h = nb.columns[2]
+    within = r < 2 * np.minimum(h[nb.pi], h[nb.pj])
+    # Both kinds of pair are in play: corners meeting as one, and eq 5 across the faces.
+    assert comm.allreduce(int(np.count_nonzero(across & within & (nb.r0 == -1.0)))) > 0
+    assert comm.allreduce(int(np.count_nonzero(across & within & (nb.r0 == 0.0)))) > 0
+    # The face corners (z near the interface) along the column's axis, and others.
+    all_keys = np.sort(np.concatenate(comm.allgather(ps.key)))
+    face = np.concatenate(comm.allgather(ps.key[np.abs(ps.x[:, 2] - 0.205) < 0.01]))
+    keys = [*np.sort(face)[:: max(1, len(face) // 4)][:4], *all_keys[:: len(all_keys) // 2][:2]]
+    checked = 0
+    for key in keys:
+        here = np.flatnonzero(ps.key == key)
+        for d in range(3):
+            e = 1e-7
+            yp, ym = y.copy(), y.copy()
+            if here.size:
+                yp[here[0], d] += e
+                ym[here[0], d] -= e
+            g = (energy(yp) - energy(ym)) / (2 * e)
+            f = comm.allreduce(float(force[here[0], d]) if here.size else 0.0)
+            assert f == pytest.approx(-g, rel=1e-6, abs=1e-9)
+            checked += 1
+    assert checked == 18
+
+
 def run_steps(sim, steps):
     integ = sim.integrator
     integ.evaluate()
