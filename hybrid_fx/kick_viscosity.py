@@ -51,9 +51,9 @@ def exact_heating(nbr: Neighbourhood, mass: npt.NDArray[np.float64],
 
     A kick credits each particle D_i * ``duration`` of viscous heat through dX/dt (D_i
     from the forces' velocities). The kinetic energy the viscous impulses actually remove
-    is their work at the kick's midpoint velocities ``v_mid`` (owned, (n, 3) [cm/us]), half
-    of each pair's to each particle. Returns the owned particles' dX that replaces the one
-    by the other.
+    is their work at the kick's midpoint velocities ``v_mid`` (owned, (n, 3) [cm/us]), each
+    pair's shared by mass as the rates' dissipation is. Returns the owned particles' dX
+    that replaces the one by the other.
 
     Args:
         nbr: The neighbourhood the record's pairs belong to.
@@ -66,7 +66,7 @@ def exact_heating(nbr: Neighbourhood, mass: npt.NDArray[np.float64],
     n = mass.shape[0]
     vm = nbr.local(np.ascontiguousarray(v_mid))
     power = np.zeros(vm.shape[0])
-    kernels.viscous_work(nbr.pi, nbr.pj, rec.coef, rec.velocity, vm, power)
+    kernels.viscous_work(nbr.pi, nbr.pj, rec.coef, rec.velocity, vm, power, nbr.columns[0])
     return (power[:n] - rec.dissipation) * duration / (mass * cv * rec.theta_s)
 
 

@@ -57,8 +57,12 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from hybrid_fx.particles.kernels import NO_BINS, REST_TOLERANCE
+from hybrid_fx.particles.kernels import NO_BINS
 from hybrid_fx.threads import chunk, threads_for
+
+#: rho_F counts only above the eq 4 density times (1 + DET_TOLERANCE): F's determinant comes
+#: from sums over the stencil, whose round-off a rigid motion must not turn into rho > rho0.
+DET_TOLERANCE = 1e-12
 
 #: Smallest eigenvalue ratio of A_i for which rho_F is used: bonds spanning a plane or a line
 #: (a body's edges and corners) give a singular A_i.
@@ -331,7 +335,7 @@ def gradient_density(b, a_inv, usable, count, nhat, w, rho0, rho_kernel, rho_eff
             continue  # inverted stencil: only the kernel's repulsion is meaningful
         rf = rho0[i] / det
         re = rho0[i] + w[i] * (rf - rho0[i])
-        if re <= rho_kernel[i] * (1.0 + REST_TOLERANCE):
+        if re <= rho_kernel[i] * (1.0 + DET_TOLERANCE):
             continue  # (a rigid motion must leave rho = rho0 exactly, not rho0 (1 + eps))
         rho_eff[i] = re
         weighted[i] = w[i] * rf

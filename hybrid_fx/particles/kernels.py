@@ -16,7 +16,9 @@ each pair contributes dU0/dr = A_i drho_i/dr + A_j drho_j/dr along the line of c
 
 Viscosity (eq 27) acts on approaching interacting pairs, f_i = -(C0 + C1 |v_ij|) v_ij with
 C0 = c_l m c / h and C1 = c_q m / h (pair means); its dissipation (C0 + C1|v_ij|) |v_ij|^2 >= 0
-is credited half to each particle (DESIGN.md section 5, in place of eq 29's f_i . v_i).
+is shared by mass, m_i / (m_i + m_j) to i, so that both particles warm alike per gram (in
+place of eq 29's f_i . v_i; DESIGN.md section 5 says half to each, which overheated light
+surface corners, docs/method.md).
 Conduction (eq 30) on the same pairs: R_ij = c_k m c_v |v_ij| / h (Noh-type heat flux).
 """
 
@@ -29,8 +31,11 @@ from hybrid_fx.threads import chunk, threads_for
 
 #: A reference pair counts as compressed below r0 (1 - REST_TOLERANCE): the rest distances are
 #: computed by other floating-point operations than r, and a last-bit difference must not
-#: make rho differ from rho0 at rest.
-REST_TOLERANCE = 1e-12
+#: make rho differ from rho0 at rest. Eq 4's term starts at 3 REST_TOLERANCE there, a jump a
+#: bond that sits at its rest length (a relaxing surface keeps many near it) turns into a
+#: density difference between two rank counts: 1e-12 made that 4e-13 and 1 and 2 ranks then
+#: parted to 3e-9 of the span in 100 steps of the demo; 1e-14 (45 ulps) keeps it round-off.
+REST_TOLERANCE = 1e-14
 
 
 #: Weight K of a neighbour's approach speed w in the wave bound l / (c + K w): at a closing
@@ -213,8 +218,14 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
             fy -= visc_force * coef * wy
             fz -= visc_force * coef * wz
             d = coef * speed * speed
-            dissipation[i] += 0.5 * d
-            dissipation[j] += 0.5 * d
+            # The pair's heat goes by mass, so both particles warm alike per gram: halves
+            # put up to 8x the specific heat into a body's light corner particles (1/8 of
+            # a cell's mass) and made them the hottest 1% of a contact (docs/method.md).
+            # (Each share from its own mass, not 1 - the other's: a pair listed j, i on
+            # another rank then gives both particles the same bits.)
+            per_gram = d / (mass[i] + mass[j])
+            dissipation[i] += mass[i] * per_gram
+            dissipation[j] += mass[j] * per_gram
             if conduction > 0.0:
                 rij = conduction * mbar * 0.5 * (cv[i] + cv[j]) * speed / hbar
                 qij = rij * (theta[i] - theta[j])
@@ -249,7 +260,8 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
             of its two counts for ``closing``: within it every pair is listed whenever the
             lists were built.
         force: (n, 3) accumulates -dU0/dc plus viscous forces [g cm/us^2].
-        dissipation: (n,) accumulates viscous dissipation rate [Mbar cm3/us].
+        dissipation: (n,) accumulates viscous dissipation rate [Mbar cm3/us], each pair's
+            shared by mass (m_i / (m_i + m_j) to i): equal heating per gram.
         heat: (n,) accumulates conducted heat leaving the particle [Mbar cm3/us].
         closing: (n,) max approach speed over the neighbours within reach [cm/us].
         damping: (n,) accumulates the viscous rate sum_j coef_ij / m_i [1/us]; an explicit
@@ -338,7 +350,7 @@ def pair_damping(pi, pj, visc_coef, mass, damping):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, power):
+def _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, power, mass):
     """:func:`viscous_work` over the pairs [lo, hi); local."""
     for p in range(lo, hi):
         k = visc_coef[p]
@@ -350,19 +362,20 @@ def _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, power):
             w += (v_force[i, d] - v_force[j, d]) * (v_mid[i, d] - v_mid[j, d])
         if w <= 0.0:
             continue  # the pair's relative velocity turned within the kick: no heat, never cold
-        e = 0.5 * k * w
-        power[i] += e
-        power[j] += e
+        per_gram = k * w / (mass[i] + mass[j])  # as pair_forces shares its dissipation
+        power[i] += mass[i] * per_gram
+        power[j] += mass[j] * per_gram
 
 
-def viscous_work(pi, pj, visc_coef, v_force, v_mid, power):
+def viscous_work(pi, pj, visc_coef, v_force, v_mid, power, mass):
     """Rate of kinetic energy the viscous forces remove at the velocities v_mid; local.
 
     The viscous force of pair p, -coef_p (v_i - v_j) with the velocities ``v_force`` it was
     evaluated at, does work -coef_p (v_i - v_j) . (u_i - u_j) on velocities u = ``v_mid``.
     A kick's midpoint velocities make that the kick's exact kinetic-energy change (KE is
     (p_before + p_after) / 2m . dp), so crediting it to the entropy keeps the energy exact.
-    Half of each pair's work goes to each particle's ``power`` (n,) [Mbar cm3/us]. A pair
+    Each pair's work goes to its particles' ``power`` (n,) [Mbar cm3/us] by mass, as the
+    dissipation of :func:`pair_forces` (``mass``: local masses [g], (n,)). A pair
     whose relative velocity turned within the kick (work < 0: a step too long for the
     contact) is credited nothing rather than cooled: dissipation stays >= 0 per pair, and
     the energy error then shows the overshoot.
@@ -370,20 +383,20 @@ def viscous_work(pi, pj, visc_coef, v_force, v_mid, power):
     m = pi.shape[0]
     nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
-        _work_range(0, m, pi, pj, visc_coef, v_force, v_mid, power)
+        _work_range(0, m, pi, pj, visc_coef, v_force, v_mid, power, mass)
     else:
-        _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power)
+        _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power, mass)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power):
+def _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power, mass):
     m = pi.shape[0]
     n = power.shape[0]
     buf = np.empty((nt, n))
     for t in numba.prange(nt):
         buf[t] = 0.0
         lo, hi = chunk(m, t, nt)
-        _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, buf[t])
+        _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, buf[t], mass)
     for i in numba.prange(n):
         for t in range(nt):
             power[i] += buf[t, i]

@@ -17,7 +17,9 @@ kick of duration tau, at the velocities v the kick's forces left,
   sum_i |J_i|^2 / (2 m_i) (J_i the sum on i), is credited as heat, half of each pair's term
   to each particle and each particle's own |J_i|^2 / (2 m_i) taken from it, exactly;
 * heat >= 0 per particle: by Cauchy-Schwarz |J_i|^2 / (2 m_i) <= tau D~_i times the
-  particle's pair heat, and tau D~_i <= 1/2.
+  particle's pair heat, and tau D~_i <= 1/2. That bound needs the halves: the rates share a
+  pair's heat by mass instead (:func:`hybrid_fx.particles.kernels.pair_forces`), under
+  which a light particle's share can fall below its own |J_i|^2 / (2 m_i).
 
 Where 2 tau D <= 1 (both particles) the impulse is exactly the explicit viscous force times
 tau: a kick-drift-kick step within the explicit viscous bound (dt D <= 0.3 at the default

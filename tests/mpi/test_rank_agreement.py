@@ -70,17 +70,18 @@ def test_same_particles_and_mass_on_one_and_two_ranks(hundred_steps):
     assert s2["ranks"] == 2 and s2["halo_particles"] > 0
 
 
-#: Relative agreement of positions (of the span) and densities after 100 steps. Round-off
-#: only, but for one variant on this machine (2026-12-22): eq 4's reference bonds carry
-#: compression only, so a particle's force has a kink where a bond passes its rest length
-#: (a jump of P_i times the bond's weight). The sphere's surface-relaxation wave keeps many
-#: bonds oscillating about their rest lengths; with Tillotson one of them sat within
-#: round-off of it at step 28 on one rank count (a 1e-12 density jump in undisturbed
-#: material), and the kinks it sets off grow that to 4.0e-10 of the span in position and
-#: 1.4e-8 in density by step 100, while the energies agree to 1e-15 and the failed elements
-#: exactly (121). Which variant draws such a bond depends on the last bits of the sums:
-#: the Mie-Grüneisen ones agree to 1.5e-14 here.
-AGREEMENT = {"tillotson": (1e-8, 1e-6)}
+#: Relative agreement of positions (of the span) and densities after 100 steps: round-off,
+#: as issue 12 item 3 asks of positions. Eq 4's reference bonds carry compression only, so a
+#: particle's force has a kink where a bond passes its rest length, and the sphere's
+#: surface-relaxation wave keeps many bonds near it: a bond that sits within round-off of
+#: it on one rank count parts the two runs, and the kinks grow that. Which variant draws
+#: such a bond depends on the last bits of the sums (measured 2026-12-22: with the bond
+#: threshold REST_TOLERANCE at 1e-12, Tillotson parted to 4.0e-10 of the span and the
+#: tabulated EOS to 1.3e-9; at 1e-14 they agree to 1.2e-13 and 2.9e-15). The
+#: deformation-gradient variant's densities near rest (2.700005 g/cm3, the relaxing surface)
+#: part by 2.7e-10 at 1e-14 while its positions agree to 1.4e-11 of the span and its
+#: energies to round-off; at 1e-12 it agreed to 6.9e-14.
+AGREEMENT = {"deformation_gradient": (1e-10, 1e-9)}
 
 
 def test_hundred_steps_agree_to_1e_10(hundred_steps, request):

@@ -205,8 +205,33 @@ def test_pair_forces_conserve_momentum_and_dissipate():
     assert abs(heat.sum()) < 1e-14 * np.abs(heat).sum()  # conduction moves heat, makes none
     # The viscous work at the forces' own velocities is the dissipation they report.
     power = np.zeros(n)
-    kernels.viscous_work(pi, pj, coef, v, v, power)
+    kernels.viscous_work(pi, pj, coef, v, v, power, mass)
     np.testing.assert_allclose(power, diss, rtol=1e-12, atol=1e-15 * diss.max())
+
+
+def test_a_pairs_viscous_heat_warms_both_particles_alike_per_gram():
+    # Given two approaching particles, one a body's corner with 1/8 of the other's mass, in
+    # a compressed pair (viscosity only, a = 0), When their viscous dissipation is computed,
+    # Then each particle takes the pair's heat in proportion to its mass, so both warm by
+    # the same heat per gram, and the two shares add up to coef |v_ij|^2; the viscous work
+    # at the forces' own velocities shares the same way.
+    rest = 0.1
+    x = np.array([[0.0, 0.0, 0.0], [0.09, 0.0, 0.0]])
+    v = np.array([[0.2, 0.05, 0.0], [-0.1, 0.0, 0.0]])
+    mass = np.array([1e-3, 0.125e-3])
+    pi, pj, r0 = np.array([0]), np.array([1]), np.array([rest])
+    force, diss, heat, closing, damping = np.zeros((2, 3)), *(np.zeros(2) for _ in range(4))
+    coef = np.zeros(1)
+    kernels.pair_forces(pi, pj, r0, x, v, np.full(2, RHO0), np.full(2, rest / 2), np.full(2, 8.0),
+                        BETA, np.zeros(2), np.zeros(2), mass, np.full(2, 0.5), np.ones(2),
+                        np.full(2, 0.009), 0.5, 1.0, 0.0, np.full(2, rest), force, diss, heat,
+                        closing, damping, coef, np.zeros(2))
+    assert coef[0] > 0
+    assert diss.sum() == pytest.approx(coef[0] * np.sum((v[0] - v[1]) ** 2), rel=1e-14)
+    assert diss[0] / mass[0] == pytest.approx(diss[1] / mass[1], rel=1e-14)
+    power = np.zeros(2)
+    kernels.viscous_work(pi, pj, coef, v, v, power, mass)
+    np.testing.assert_allclose(power, diss, rtol=1e-14)
 
 
 def test_viscous_work_at_the_kick_midpoint_is_the_kinetic_energy_the_kick_removes():
@@ -221,7 +246,7 @@ def test_viscous_work_at_the_kick_midpoint_is_the_kinetic_energy_the_kick_remove
     p1 = p0 + dt * force
     lost = 0.5 * (np.sum(p0**2, axis=1) - np.sum(p1**2, axis=1)) / mass
     power = np.zeros(len(mass))
-    kernels.viscous_work(pi, pj, coef, v, 0.5 * (p0 + p1) / mass[:, None], power)
+    kernels.viscous_work(pi, pj, coef, v, 0.5 * (p0 + p1) / mass[:, None], power, mass)
     assert power.sum() * dt == pytest.approx(lost.sum(), rel=1e-12)
     assert abs(diss.sum() * dt / lost.sum() - 1.0) > 0.01
 
@@ -252,7 +277,8 @@ def test_threaded_pair_passes_agree_with_one_thread_to_round_off():
         np.testing.assert_allclose(q, p, rtol=1e-12, atol=1e-14 * np.abs(p).max())
     vm = v + rng.normal(0, 0.01, v.shape)
     (w1,), (w3,) = one_and_three_threads(kernels._work_range, kernels._work_threads, len(pi),
-                                         (pi, pj, one[5], v, vm), lambda: (np.zeros(n),))
+                                         (pi, pj, one[5], v, vm, np.full(n, 1e-3)),
+                                         lambda: (np.zeros(n),))
     np.testing.assert_allclose(w3, w1, rtol=1e-12, atol=1e-14 * np.abs(w1).max())
 
 
