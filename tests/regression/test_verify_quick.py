@@ -119,3 +119,8 @@ def test_the_shot_reports_its_temperatures_against_rankine_hugoniot(report):
     # the tail is hot. (Replaces an ordering of percentiles, which could not fail.)
     assert 0.5 < t["median"] / s["rankine_hugoniot_kK"] < 1.5
     assert s["errors"]["p99_temperature"] == pytest.approx(t["p99"] / s["rankine_hugoniot_kK"] - 1)
+    # The hot tail with each pair's heat shared by mass (2026-12-22, 1 and 2 ranks alike):
+    # 99th percentile 19.7 kK (6.28x), max 22.5 kK (7.19x); with the halves it had been
+    # 28.2 kK (9.01x) and 42.9 kK (13.7x), the sphere's light surface corners overheated.
+    rh = s["rankine_hugoniot_kK"]
+    assert t["p99"] / rh < 7.5 and t["max"] / rh < 9.0
