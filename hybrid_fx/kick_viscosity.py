@@ -66,7 +66,7 @@ def exact_heating(nbr: Neighbourhood, mass: npt.NDArray[np.float64],
     n = mass.shape[0]
     vm = nbr.local(np.ascontiguousarray(v_mid))
     power = np.zeros(vm.shape[0])
-    kernels.viscous_work(nbr.pi, nbr.pj, rec.coef, rec.velocity, vm, power, nbr.columns[0])
+    kernels.viscous_work(nbr.pi, nbr.pj, rec.coef, rec.velocity, vm, nbr.columns[0], power)
     return (power[:n] - rec.dissipation) * duration / (mass * cv * rec.theta_s)
 
 

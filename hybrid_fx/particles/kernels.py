@@ -34,7 +34,7 @@ from hybrid_fx.threads import chunk, threads_for
 #: make rho differ from rho0 at rest. Eq 4's term starts at 3 REST_TOLERANCE there, a jump a
 #: bond that sits at its rest length (a relaxing surface keeps many near it) turns into a
 #: density difference between two rank counts: 1e-12 made that 4e-13 and 1 and 2 ranks then
-#: parted to 3e-9 of the span in 100 steps of the demo; 1e-14 (45 ulps) keeps it round-off.
+#: parted to 1.3e-9 of the span in 100 steps of the demo; 1e-14 (45 ulps) keeps it round-off.
 REST_TOLERANCE = 1e-14
 
 
@@ -59,6 +59,21 @@ def _offset(x, i, j):
     dy = x[i, 1] - x[j, 1]
     dz = x[i, 2] - x[j, 2]
     return dx, dy, dz, dx * dx + dy * dy + dz * dz
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def add_by_mass(heat, i, j, mass, e):
+    """Add a pair's heat ``e`` to particles i and j by mass: m_i / (m_i + m_j) to i.
+
+    Both particles then warm alike per gram; halves put up to 8x the heat per gram into a
+    body's light surface corners (down to 1/16 of a cell's mass) and made them the hottest
+    1% of a contact (docs/method.md, "A pair's heat by mass"). Each share is taken from its
+    own mass, not as 1 minus the other's, so a pair listed (j, i) on another rank gives both
+    particles the same bits.
+    """
+    per_gram = e / (mass[i] + mass[j])
+    heat[i] += mass[i] * per_gram
+    heat[j] += mass[j] * per_gram
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -217,15 +232,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
             fx -= visc_force * coef * wx
             fy -= visc_force * coef * wy
             fz -= visc_force * coef * wz
-            d = coef * speed * speed
-            # The pair's heat goes by mass, so both particles warm alike per gram: halves
-            # put up to 8x the specific heat into a body's light corner particles (1/8 of
-            # a cell's mass) and made them the hottest 1% of a contact (docs/method.md).
-            # (Each share from its own mass, not 1 - the other's: a pair listed j, i on
-            # another rank then gives both particles the same bits.)
-            per_gram = d / (mass[i] + mass[j])
-            dissipation[i] += mass[i] * per_gram
-            dissipation[j] += mass[j] * per_gram
+            add_by_mass(dissipation, i, j, mass, coef * speed * speed)
             if conduction > 0.0:
                 rij = conduction * mbar * 0.5 * (cv[i] + cv[j]) * speed / hbar
                 qij = rij * (theta[i] - theta[j])
@@ -350,7 +357,7 @@ def pair_damping(pi, pj, visc_coef, mass, damping):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, power, mass):
+def _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, mass, power):
     """:func:`viscous_work` over the pairs [lo, hi); local."""
     for p in range(lo, hi):
         k = visc_coef[p]
@@ -362,12 +369,10 @@ def _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, power, mass):
             w += (v_force[i, d] - v_force[j, d]) * (v_mid[i, d] - v_mid[j, d])
         if w <= 0.0:
             continue  # the pair's relative velocity turned within the kick: no heat, never cold
-        per_gram = k * w / (mass[i] + mass[j])  # as pair_forces shares its dissipation
-        power[i] += mass[i] * per_gram
-        power[j] += mass[j] * per_gram
+        add_by_mass(power, i, j, mass, k * w)  # as pair_forces shares its dissipation
 
 
-def viscous_work(pi, pj, visc_coef, v_force, v_mid, power, mass):
+def viscous_work(pi, pj, visc_coef, v_force, v_mid, mass, power):
     """Rate of kinetic energy the viscous forces remove at the velocities v_mid; local.
 
     The viscous force of pair p, -coef_p (v_i - v_j) with the velocities ``v_force`` it was
@@ -383,20 +388,20 @@ def viscous_work(pi, pj, visc_coef, v_force, v_mid, power, mass):
     m = pi.shape[0]
     nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
-        _work_range(0, m, pi, pj, visc_coef, v_force, v_mid, power, mass)
+        _work_range(0, m, pi, pj, visc_coef, v_force, v_mid, mass, power)
     else:
-        _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power, mass)
+        _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, mass, power)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, power, mass):
+def _work_threads(nt, pi, pj, visc_coef, v_force, v_mid, mass, power):
     m = pi.shape[0]
     n = power.shape[0]
     buf = np.empty((nt, n))
     for t in numba.prange(nt):
         buf[t] = 0.0
         lo, hi = chunk(m, t, nt)
-        _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, buf[t], mass)
+        _work_range(lo, hi, pi, pj, visc_coef, v_force, v_mid, mass, buf[t])
     for i in numba.prange(n):
         for t in range(nt):
             power[i] += buf[t, i]

@@ -205,7 +205,7 @@ def test_pair_forces_conserve_momentum_and_dissipate():
     assert abs(heat.sum()) < 1e-14 * np.abs(heat).sum()  # conduction moves heat, makes none
     # The viscous work at the forces' own velocities is the dissipation they report.
     power = np.zeros(n)
-    kernels.viscous_work(pi, pj, coef, v, v, power, mass)
+    kernels.viscous_work(pi, pj, coef, v, v, mass, power)
     np.testing.assert_allclose(power, diss, rtol=1e-12, atol=1e-15 * diss.max())
 
 
@@ -230,7 +230,7 @@ def test_a_pairs_viscous_heat_warms_both_particles_alike_per_gram():
     assert diss.sum() == pytest.approx(coef[0] * np.sum((v[0] - v[1]) ** 2), rel=1e-14)
     assert diss[0] / mass[0] == pytest.approx(diss[1] / mass[1], rel=1e-14)
     power = np.zeros(2)
-    kernels.viscous_work(pi, pj, coef, v, v, power, mass)
+    kernels.viscous_work(pi, pj, coef, v, v, mass, power)
     np.testing.assert_allclose(power, diss, rtol=1e-14)
 
 
@@ -246,7 +246,7 @@ def test_viscous_work_at_the_kick_midpoint_is_the_kinetic_energy_the_kick_remove
     p1 = p0 + dt * force
     lost = 0.5 * (np.sum(p0**2, axis=1) - np.sum(p1**2, axis=1)) / mass
     power = np.zeros(len(mass))
-    kernels.viscous_work(pi, pj, coef, v, 0.5 * (p0 + p1) / mass[:, None], power, mass)
+    kernels.viscous_work(pi, pj, coef, v, 0.5 * (p0 + p1) / mass[:, None], mass, power)
     assert power.sum() * dt == pytest.approx(lost.sum(), rel=1e-12)
     assert abs(diss.sum() * dt / lost.sum() - 1.0) > 0.01
 
