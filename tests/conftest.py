@@ -5,6 +5,7 @@ import tempfile
 from pathlib import Path
 
 import numba
+import numpy as np
 import pytest
 from mpi4py import MPI
 
@@ -47,6 +48,23 @@ def plate_scene(**numerics):
              "velocity": {"speed": "500 m/s", "direction": [0, 0, -1]}},
         ],
     }
+
+
+def squeezed_state(sim, *, centre, scale, jitter, seed, momentum_spread=None):
+    """The simulation's state scaled about ``centre`` by ``scale`` (per axis), jittered by
+    ``jitter`` [cm], with random entropies (and random momenta of ``momentum_spread`` [cm/us]
+    per unit mass if given); the random draws per rank from ``seed + rank``."""
+    model = sim.model
+    ps = model.particles
+    y = sim.integrator.state()
+    rng = np.random.default_rng(seed + sim.model.comm.rank)
+    centre = np.asarray(centre)
+    y[:, :3] = (centre + np.asarray(scale) * (y[:, :3] - centre)
+                + rng.normal(0, jitter, (ps.size_local, 3)))
+    if momentum_spread is not None:
+        y[:, 3:6] = ps.mass[:, None] * rng.normal(0, momentum_spread, (ps.size_local, 3))
+    y[:, 6] = model.entropy_variable(ps.mass * rng.uniform(0, 2e-3, ps.size_local))
+    return y
 
 
 def one_and_three_threads(range_pass, threads_pass, count, args, outputs):

@@ -6,24 +6,15 @@ from mpi4py import MPI
 from hybrid_fx.binned_rates import BinnedRates
 from hybrid_fx.scene import parse_scene
 from hybrid_fx.solvers.run import set_up
-from tests.conftest import plate_scene
+from tests.conftest import plate_scene, squeezed_state
 
 
 def colliding_blocks():
     """The conftest blocks squeezed into contact, jittered, with random velocities and
     entropies (every term at work): (sim, state)."""
-    comm = MPI.COMM_WORLD
-    sim = set_up(comm, parse_scene(plate_scene()))
-    model = sim.model
-    ps = model.particles
-    y = sim.integrator.state()
-    rng = np.random.default_rng(7 + comm.rank)
-    centre = np.array([0, 0, 0.26])
-    y[:, :3] = (centre + np.array([0.97, 0.95, 0.84]) * (y[:, :3] - centre)
-                + rng.normal(0, 2e-3, (ps.size_local, 3)))
-    y[:, 3:6] = ps.mass[:, None] * rng.normal(0, 0.02, (ps.size_local, 3))
-    y[:, 6] = model.entropy_variable(ps.mass * rng.uniform(0, 2e-3, ps.size_local))
-    return sim, y
+    sim = set_up(MPI.COMM_WORLD, parse_scene(plate_scene()))
+    return sim, squeezed_state(sim, centre=[0, 0, 0.26], scale=[0.97, 0.95, 0.84],
+                               jitter=2e-3, seed=7, momentum_spread=0.02)
 
 
 def bins_by_key(particles, seed, top):

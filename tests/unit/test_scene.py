@@ -157,9 +157,19 @@ def test_load_scene_viscosity_update_override(tmp_path):
     with pytest.raises(SceneError) as err:
         load_scene(path, viscosity_update="nowhere")
     assert err.value.field == "numerics.viscosity_update" and err.value.file == str(path)
+
+
+def test_load_scene_contact_surface_override(tmp_path):
+    from hybrid_fx.scene import load_scene
+
+    path = tmp_path / "s.toml"
+    path.write_text(
+        '[scene]\nend_time = "1 us"\n[resolution]\ncells_through_thinnest = 2\n'
+        '[[bodies]]\ntype = "plate"\nmaterial = "aluminium"\nthickness = "1 mm"\n'
+        'size = ["1 cm", "1 cm"]\ncenter = [0, 0, 0]\n')
     assert load_scene(path).numerics.contact_surface == "particles"
     assert load_scene(path, contact_surface="cell_faces").numerics.contact_surface == \
         "cell_faces"
     with pytest.raises(SceneError) as err:
         load_scene(path, contact_surface="glue")
-    assert err.value.field == "numerics.contact_surface"
+    assert err.value.field == "numerics.contact_surface" and err.value.file == str(path)

@@ -6,7 +6,33 @@ from mpi4py import MPI
 
 from hybrid_fx.scene import parse_scene
 from hybrid_fx.solvers.run import set_up
-from tests.conftest import plate_scene
+from tests.conftest import plate_scene, squeezed_state
+
+
+def assert_force_is_minus_gradient(model, y, force, keys):
+    """-dU0/dc by central differences (step 1e-7 cm) matches ``force`` to 1e-6 in the
+    three coordinates of each particle of ``keys`` (6 keys, wherever they are owned)."""
+    comm = model.comm
+    ps = model.particles
+
+    def energy(state):
+        model.rates(0.0, state)
+        return model.energies(state)[1]
+
+    checked = 0
+    for key in keys:
+        here = np.flatnonzero(ps.key == key)
+        for d in range(3):
+            e = 1e-7
+            yp, ym = y.copy(), y.copy()
+            if here.size:
+                yp[here[0], d] += e
+                ym[here[0], d] -= e
+            g = (energy(yp) - energy(ym)) / (2 * e)
+            f = comm.allreduce(float(force[here[0], d]) if here.size else 0.0)
+            assert f == pytest.approx(-g, rel=1e-6, abs=1e-9)
+            checked += 1
+    assert checked == 18
 
 
 @pytest.mark.parametrize("density, scale, stiffening",
@@ -28,17 +54,7 @@ def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale, stif
                                                contact_stiffening=stiffening)))
     model = sim.model
     ps = model.particles
-    y = sim.integrator.state()
-    rng = np.random.default_rng(7 + comm.rank)
-    centre = np.array([0, 0, 0.26])
-    y[:, :3] = (centre + np.array(scale) * (y[:, :3] - centre)
-                + rng.normal(0, 2e-3, (ps.size_local, 3)))
-    y[:, 6] = model.entropy_variable(ps.mass * rng.uniform(0, 2e-3, ps.size_local))
-
-    def energy(state):
-        model.rates(0.0, state)
-        return model.energies(state)[1]
-
+    y = squeezed_state(sim, centre=[0, 0, 0.26], scale=scale, jitter=2e-3, seed=7)
     force = model.rates(0.0, y)[:, 3:6]
     assert comm.allreduce(int(np.count_nonzero(model.r0 == 0))) > 0  # eq 5 pairs exist
     if density != "kernel":
@@ -47,20 +63,7 @@ def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale, stif
         n_f = comm.allreduce(model.density_model.stencil_count)
         assert 0.5 * comm.allreduce(ps.size_local) < n_f < comm.allreduce(ps.size_local)
     all_keys = np.sort(np.concatenate(comm.allgather(ps.key)))
-    checked = 0
-    for key in all_keys[:: len(all_keys) // 6][:6]:
-        here = np.flatnonzero(ps.key == key)
-        for d in range(3):
-            e = 1e-7
-            yp, ym = y.copy(), y.copy()
-            if here.size:
-                yp[here[0], d] += e
-                ym[here[0], d] -= e
-            g = (energy(yp) - energy(ym)) / (2 * e)
-            f = comm.allreduce(float(force[here[0], d]) if here.size else 0.0)
-            assert f == pytest.approx(-g, rel=1e-6, abs=1e-9)
-            checked += 1
-    assert checked == 18
+    assert_force_is_minus_gradient(model, y, force, all_keys[:: len(all_keys) // 6][:6])
 
 
 def _faces_touching(contact_surface):
@@ -91,17 +94,8 @@ def test_forces_are_the_exact_gradient_where_bodies_meet_at_cell_faces():
     sim = set_up(comm, parse_scene(_faces_touching("cell_faces")))
     model = sim.model
     ps = model.particles
-    y = sim.integrator.state()
-    rng = np.random.default_rng(11 + comm.rank)
-    centre = np.array([0, 0, 0.205])
-    y[:, :3] = (centre + np.array([0.97, 0.95, 0.84]) * (y[:, :3] - centre)
-                + rng.normal(0, 1e-4, (ps.size_local, 3)))
-    y[:, 6] = model.entropy_variable(ps.mass * rng.uniform(0, 2e-3, ps.size_local))
-
-    def energy(state):
-        model.rates(0.0, state)
-        return model.energies(state)[1]
-
+    y = squeezed_state(sim, centre=[0, 0, 0.205], scale=[0.97, 0.95, 0.84], jitter=1e-4,
+                       seed=11)
     force = model.rates(0.0, y)[:, 3:6]
     nb = model.nbr
     xl = nb.local(y[:, :3])
@@ -116,20 +110,7 @@ def test_forces_are_the_exact_gradient_where_bodies_meet_at_cell_faces():
     all_keys = np.sort(np.concatenate(comm.allgather(ps.key)))
     face = np.concatenate(comm.allgather(ps.key[np.abs(ps.x[:, 2] - 0.205) < 0.01]))
     keys = [*np.sort(face)[:: max(1, len(face) // 4)][:4], *all_keys[:: len(all_keys) // 2][:2]]
-    checked = 0
-    for key in keys:
-        here = np.flatnonzero(ps.key == key)
-        for d in range(3):
-            e = 1e-7
-            yp, ym = y.copy(), y.copy()
-            if here.size:
-                yp[here[0], d] += e
-                ym[here[0], d] -= e
-            g = (energy(yp) - energy(ym)) / (2 * e)
-            f = comm.allreduce(float(force[here[0], d]) if here.size else 0.0)
-            assert f == pytest.approx(-g, rel=1e-6, abs=1e-9)
-            checked += 1
-    assert checked == 18
+    assert_force_is_minus_gradient(model, y, force, keys)
 
 
 def run_steps(sim, steps):
