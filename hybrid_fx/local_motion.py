@@ -31,9 +31,13 @@ from mpi4py import MPI
 
 from hybrid_fx.halo import alltoallv_rows
 from hybrid_fx.particles.neighbours import _BITS, _cell_keys
+from hybrid_fx.threads import chunk, threads_for
 
 #: Columns of a bin's box: displacement min (3) and max (3), velocity min (3) and max (3).
 BOX_WIDTH = 12
+
+#: Particles below which a thread's share of the binning is not worth its start.
+MIN_PARTICLES_PER_THREAD = 20_000
 
 
 @dataclass(frozen=True)
@@ -103,22 +107,9 @@ def sorted_order(keys):
 
 
 @numba.njit(cache=True)
-def bin_boxes(keys, x, x_ref, v):
-    """Per occupied bin, the boxes of its particles' displacements and velocities; local.
-
-    Args:
-        keys: Each particle's bin key (n,).
-        x: Positions (n, 3) [cm].
-        x_ref: Positions the displacements d = x - x_ref are taken from (n, 3) [cm].
-        v: Velocities (n, 3) [cm/us].
-
-    Returns:
-        The sorted unique keys (b,), their boxes (b, 12): d min, d max, v min, v max; and
-        the boxes of all positions and velocities (12,): x min, x max, v min, v max (empty:
-        +inf lows, -inf highs).
-    """
+def _chunk_boxes(keys, x, x_ref, v, ukeys, box, extent):
+    """:func:`bin_boxes` of rows on one thread, into ``ukeys``, ``box``, ``extent``; the count."""
     n = keys.shape[0]
-    extent = np.empty(12)
     for c in range(3):
         extent[c] = extent[6 + c] = np.inf
         extent[3 + c] = extent[9 + c] = -np.inf
@@ -129,8 +120,6 @@ def bin_boxes(keys, x, x_ref, v):
             extent[6 + c] = min(extent[6 + c], v[i, c])
             extent[9 + c] = max(extent[9 + c], v[i, c])
     order = sorted_order(keys)
-    ukeys = np.empty(n, np.int64)
-    box = np.empty((n, BOX_WIDTH))
     b = -1
     for a in range(n):
         i = order[a]
@@ -147,7 +136,57 @@ def bin_boxes(keys, x, x_ref, v):
                 box[b, 3 + c] = max(box[b, 3 + c], d)
                 box[b, 6 + c] = min(box[b, 6 + c], v[i, c])
                 box[b, 9 + c] = max(box[b, 9 + c], v[i, c])
-    return ukeys[:b + 1].copy(), box[:b + 1].copy(), extent
+    return b + 1
+
+
+@numba.njit(cache=True, parallel=True)
+def _boxes_by_chunk(keys, x, x_ref, v, nt):
+    """Each of nt threads bins its contiguous share of the rows; local."""
+    n = keys.shape[0]
+    ukeys = np.empty(n, np.int64)
+    box = np.empty((n, BOX_WIDTH))
+    extent = np.empty((nt, 12))
+    count = np.zeros(nt, np.int64)
+    for t in numba.prange(nt):
+        lo, hi = chunk(n, t, nt)
+        count[t] = _chunk_boxes(keys[lo:hi], x[lo:hi], x_ref[lo:hi], v[lo:hi], ukeys[lo:hi],
+                                box[lo:hi], extent[t])
+    return ukeys, box, extent, count
+
+
+def bin_boxes(keys: npt.NDArray[np.int64], x: npt.NDArray[np.float64],
+              x_ref: npt.NDArray[np.float64], v: npt.NDArray[np.float64]
+              ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Per occupied bin, the boxes of its particles' displacements and velocities; local.
+
+    Args:
+        keys: Each particle's bin key (n,).
+        x: Positions (n, 3) [cm].
+        x_ref: Positions the displacements d = x - x_ref are taken from (n, 3) [cm].
+        v: Velocities (n, 3) [cm/us].
+
+    Returns:
+        The sorted unique keys (b,), their boxes (b, 12): d min, d max, v min, v max; and
+        the boxes of all positions and velocities (12,): x min, x max, v min, v max (empty:
+        +inf lows, -inf highs).
+
+    The rows are binned in contiguous shares on numba's threads (the sort is a serial
+    pass that two ranks halve), whose bins are then merged: every result is a min or a
+    max of the same numbers, so it does not depend on the thread count.
+    """
+    n = keys.shape[0]
+    nt = threads_for(n, MIN_PARTICLES_PER_THREAD)
+    ukeys, box, extent, count = _boxes_by_chunk(keys, x, x_ref, v, nt)
+    lo = [n * t // nt for t in range(nt)]
+    out_keys, out_box = ukeys[:count[0]].copy(), box[:count[0]].copy()
+    for t in range(1, nt):
+        out_keys, out_box, _ = merge_boxes(out_keys, out_box, ukeys[lo[t]:lo[t] + count[t]],
+                                           box[lo[t]:lo[t] + count[t]])
+    lows, highs = [0, 1, 2, 6, 7, 8], [3, 4, 5, 9, 10, 11]
+    whole = np.empty(12)
+    whole[lows] = extent[:, lows].min(axis=0)
+    whole[highs] = extent[:, highs].max(axis=0)
+    return out_keys, out_box, whole
 
 
 @numba.njit(cache=True)

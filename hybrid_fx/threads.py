@@ -58,3 +58,26 @@ def zeros(shape: int | tuple[int, ...]) -> np.ndarray:
     else:
         _fill_zero(out.reshape(-1))
     return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _copy_rows(a, out):
+    for i in numba.prange(a.shape[0]):
+        for c in range(a.shape[1]):
+            out[i, c] = a[i, c]
+
+
+def copy(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous float64 copy of ``a`` (any layout: a column slice, a strided view).
+
+    A large one is copied on numba's threads. The strided copies of the step (positions
+    out of the state's (n, 7) rows, a halo's columns) were a serial part of a threaded
+    step that two ranks halve (docs/performance.md). The values are copied exactly.
+    """
+    if (a.size < MIN_ENTRIES_TO_FILL_ON_THREADS or numba.get_num_threads() == 1
+            or a.dtype != np.float64 or a.ndim > 2):
+        return np.array(a, dtype=np.float64, order="C")
+    rows = a.reshape(-1, 1) if a.ndim == 1 else a
+    out = np.empty(rows.shape)
+    _copy_rows(rows, out)
+    return out.reshape(a.shape)

@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
+from hybrid_fx import threads
 from hybrid_fx.binned_rates import BinnedRates
 from hybrid_fx.model import BLOCK, NumericalBlowUp, ParticleModel
 from hybrid_fx.solvers import binned_verlet, verlet
@@ -179,7 +180,7 @@ class Integrator:
 
     def state(self) -> npt.NDArray[np.float64]:
         """Current blocked state (n, 7), a copy."""
-        return np.array(self.x.getArray(readonly=True), dtype=np.float64).reshape(-1, BLOCK)
+        return threads.copy(self.x.getArray(readonly=True).reshape(-1, BLOCK))
 
     def evaluate(self) -> npt.NDArray[np.float64]:
         """Evaluate the model at the current state (refreshes its fields); collective.

@@ -41,6 +41,7 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 
+from hybrid_fx import threads
 from hybrid_fx.particles import state
 
 #: Stability interval of the scheme on the negative real axis (lambda dt < 1).
@@ -118,7 +119,7 @@ class KickDriftKick:
         if change is not None:
             pred[:, 3:] += change[:, 3:]
         r[:] = self._evaluate(ts, t + dt, self._pred)
-        self.evaluated = pred.copy()
+        self.evaluated = threads.copy(pred)
         self._kick(y, r, half)
         if self.relax is not None:
             self.relax(y, half)

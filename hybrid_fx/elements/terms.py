@@ -39,7 +39,7 @@ from hybrid_fx.geometry.mesh import hex_volumes
 from hybrid_fx.materials import DamageLaw, Material, TulerButcher
 from hybrid_fx.particles import state
 from hybrid_fx.particles.lattice import ParticleSet
-from hybrid_fx.threads import zeros
+from hybrid_fx.threads import copy, zeros
 
 
 def _steps(*, history_max, threshold, n_f, damage, weight=1.0):
@@ -206,7 +206,7 @@ class ElementTerms:
         self._xv.ghostUpdate(addv=PETSc.InsertMode.INSERT,  # type: ignore[arg-type]
                             mode=PETSc.ScatterMode.FORWARD)  # type: ignore[arg-type]
         with self._xv.localForm() as loc:
-            return loc.getArray(readonly=True).reshape(-1, 3).copy()
+            return copy(loc.getArray(readonly=True).reshape(-1, 3))
 
     def _reverse_add(self, local: npt.NDArray[np.float64], *, largest: bool = False
                      ) -> npt.NDArray[np.float64]:
@@ -221,7 +221,7 @@ class ElementTerms:
         mode = PETSc.InsertMode.MAX if largest else PETSc.InsertMode.ADD
         self._f.ghostUpdate(addv=mode,  # type: ignore[arg-type]
                            mode=PETSc.ScatterMode.REVERSE)  # type: ignore[arg-type]
-        return np.array(self._f.getArray(readonly=True), dtype=np.float64).reshape(-1, 4)
+        return copy(self._f.getArray(readonly=True).reshape(-1, 4))
 
     # -- forces -------------------------------------------------------------------------
     def _kinematics(self, xg: npt.NDArray[np.float64],
@@ -240,9 +240,9 @@ class ElementTerms:
         incidence.gather_corners(np.ascontiguousarray(xg), self.conn, x, xc)
         st = self.state
         active = st.active if mask is None else st.active & mask
-        e2, f, S, F = np.zeros(n), zeros((n, 8, 3)), zeros((n, 3, 3)), zeros((n, 3, 3))
+        e2, f, S, F = zeros(n), zeros((n, 8, 3)), zeros((n, 3, 3)), zeros((n, 3, 3))
         shear_kernel(x, self.B, self.V0, self.mu, st.d, st.Ep, active, e2, f, S, F)
-        e1, fc, J = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 6))
+        e1, fc, J = zeros(n), zeros((n, 3)), zeros((n, 6))
         ft = zeros((n, 8, 3))
         tension_kernel(x, xc, self.V0p, self.kappa, st.D, active, e1, ft, fc, J)
         return e1, e2, f, ft, fc, S, J
@@ -257,14 +257,14 @@ class ElementTerms:
         if self._same_positions(x, self._cached):
             assert self._cached is not None
             self.energy_local = self._cached[2]
-            return self._cached[1].copy()
+            return copy(self._cached[1])
         xg = self._ghosted(x)
         kin = self._kinematics(xg)
         e1, e2, f_shear, f_tension, fcentre, _, _ = kin
         # Kept for the inelastic update, which in kick-drift-kick comes at these positions.
-        self._evaluated = (x.copy(), kin)
+        self._evaluated = (copy(x), kin)
         self.energy_local = float(e1.sum() + e2.sum())
-        local = np.zeros((self._local_rows, 4))
+        local = zeros((self._local_rows, 4))
         ones = np.ones(self.size_local)
         incidence.scatter_scaled(self.conn, f_shear, f_tension, fcentre, ones, ones,
                                  np.empty(0), local)
@@ -293,7 +293,7 @@ class ElementTerms:
         mask = self.level <= top
         kin = self._kinematics(xg, mask)
         e1, e2, f_shear, f_tension, fcentre, _, _ = kin
-        self._evaluated = (x.copy(), kin)
+        self._evaluated = (copy(x), kin)
         self.energy_local = float(e1.sum() + e2.sum())
         ones = np.ones(self.size_local)
         return [self._scatter_level(f_shear, f_tension, fcentre, ones, ones, level, occupied)
@@ -304,7 +304,7 @@ class ElementTerms:
         """Scaled forces of the elements of one step bin on the owned particles; collective."""
         if occupied is not None and not occupied[level]:
             return np.zeros((self.particles.size_local, 3))
-        local = np.zeros((self._local_rows, 4))
+        local = zeros((self._local_rows, 4))
         sel = np.flatnonzero(self.level == level)
         if sel.size == self.size_local:  # (all of them: no copies)
             incidence.scatter_scaled(self.conn, f_shear, f_tension, fcentre, keep2, keep1,
@@ -412,7 +412,7 @@ class ElementTerms:
         thg = self._ghosted(np.repeat(theta[:, None], 3, axis=1))[:, 0]
         e1, e2_before, f_shear, f_tension, fcentre, S, J = kin
         theta_e = np.empty(self.size_local)
-        incidence.element_means(self.conn, np.ascontiguousarray(thg), theta_e)
+        incidence.element_means(self.conn, copy(thg), theta_e)
         self.temperature = theta_e
         homologous = np.maximum(st.theta_h, np.clip(theta_e / p["melt_temperature"], 0, 1))
         st.theta_h = homologous if every else np.where(due_, homologous, st.theta_h)
@@ -500,11 +500,11 @@ class ElementTerms:
         share = (released_plastic + released_damage) / 9.0
         # The forces at x with the new state, for the next step's first evaluation: U2 and
         # U1 scale by keep2 and keep1, and the flowing elements' shear was recomputed.
-        local = np.zeros((self._local_rows, 4))
+        local = zeros((self._local_rows, 4))
         incidence.scatter_scaled(self.conn, f_shear, f_tension, fcentre, keep2, keep1,
                                  share, local)
         summed = self._reverse_add(local)
-        self._cached = (x.copy(), np.ascontiguousarray(summed[:, :3]),
+        self._cached = (copy(x), copy(summed[:, :3]),
                         float((keep2 * e2).sum() + (keep1 * e1).sum()))
         if by_level is not None:
             self.updated_forces_by_level = [
@@ -512,7 +512,7 @@ class ElementTerms:
                 for level in range(by_level + 1)]
         self._drop_failed()
         self.state_version += 1
-        return np.ascontiguousarray(summed[:, 3])
+        return copy(summed[:, 3])
 
     def checkpoint(self) -> tuple[npt.NDArray[np.int64], dict[str, npt.NDArray[np.float64]]]:
         """Centre-particle keys and internal state of the carried elements; local."""
@@ -588,7 +588,7 @@ class ElementTerms:
         is bounded by its sound speed alone (or, free, by nothing but its approach).
         """
         st = self.state
-        local = np.zeros((self._local_rows, 4))
+        local = zeros((self._local_rows, 4))
         incidence.node_max(self.conn, np.ascontiguousarray(4.0 / 3.0 * self.mu * (1.0 - st.d)),
                            st.active, local)
         return self._reverse_add(local, largest=True)[:, 0] / self.particles.rho0

@@ -8,6 +8,7 @@ S = m c_v ln X.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -16,6 +17,13 @@ from hybrid_fx.materials import Material
 
 #: Floor of the entropy variable X = exp(s/c_v): conduction may cool a particle, never to 0 K.
 X_MIN = 1e-300
+
+
+@numba.njit(cache=True, parallel=True)
+def _specific_entropy(cv, x, x_min, out):
+    for i in numba.prange(x.shape[0]):  # on the threads: it is on every evaluation's path
+        xi = x[i] if not x[i] < x_min else x_min  # a NaN stays NaN
+        out[i] = cv[i] * np.log(xi)
 
 
 class MaterialState:
@@ -42,7 +50,9 @@ class MaterialState:
 
     def specific_entropy(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """S = c_v ln X of each owned particle [Mbar cm3/(g kK)] from its X (n,)."""
-        return self.cv * np.log(np.maximum(x, X_MIN))
+        out = np.empty(x.shape[0])
+        _specific_entropy(self.cv, x, X_MIN, out)
+        return out
 
     def entropy(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Total entropy S = m c_v ln X of each owned particle [Mbar cm3/kK] from X (n,)."""

@@ -37,7 +37,7 @@ from hybrid_fx.neighbourhood import Neighbourhood
 from hybrid_fx.particles import deformation, kernels, state
 from hybrid_fx.particles.lattice import ParticleSet
 from hybrid_fx.scene import VISCOSITY_UPDATES
-from hybrid_fx.threads import zeros
+from hybrid_fx.threads import copy, zeros
 
 log = logging.getLogger(__name__)
 
@@ -273,7 +273,7 @@ class ParticleModel:
         """
         n = self.size_local
         nb = self.nbr
-        x = np.ascontiguousarray(y[:, :3])
+        x = copy(y[:, :3])
         m = self.particles.mass
         v = np.empty((n, 3))
         state.velocities(y, m, v)
@@ -387,7 +387,7 @@ class ParticleModel:
             return None
         assert self.fields is not None
         released = self.elements.inelastic_update(
-            np.ascontiguousarray(y[:, :3]), self.fields.temperature, dt,
+            copy(y[:, :3]), self.fields.temperature, dt,
             v=(y[:, 3:6] / self.particles.mass[:, None] if self.elements.rate_dependent
                else None))
         self.check_elements(t)
@@ -416,7 +416,7 @@ class ParticleModel:
         last evaluation.
         """
         assert self.fields is not None
-        out = y.copy()
+        out = copy(y)
         out[:, 6] *= 1.0 + released / (self.particles.mass * self.cv * self.fields.temperature)
         return out
 

@@ -1,11 +1,14 @@
 """The relative-motion bounds of nearby particles: exact per-bin boxes, any rank count."""
 
+import numba
 import numpy as np
 import pytest
 from mpi4py import MPI
 from scipy.spatial import cKDTree
 
+from hybrid_fx import local_motion
 from hybrid_fx.local_motion import LocalMotion, sorted_order
+from hybrid_fx.particles.neighbours import _cell_keys
 
 WIDTH = 0.1  # cm
 
@@ -43,6 +46,34 @@ def test_sorted_order_sorts_keys_of_any_range():
         keys = rng.integers(0, span, 3000, dtype=np.int64) + (1 << 20)
         assert np.all(np.diff(keys[sorted_order(keys)]) >= 0)
     assert sorted_order(np.empty(0, np.int64)).size == 0
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_bin_boxes_are_each_bins_extremes_on_any_thread_count(threads, monkeypatch):
+    # Given a cloud whose bins straddle the threads' shares (the rows shuffled), When it is
+    # binned on one or two threads, Then each bin's box is the min and max of its own
+    # particles' displacements and velocities, exactly, and the whole box that of all.
+    if threads > numba.config.NUMBA_NUM_THREADS:
+        pytest.skip("numba has one thread here")
+    monkeypatch.setattr(local_motion, "MIN_PARTICLES_PER_THREAD", 100)
+    x, d, v = cloud(4, n=3001)
+    x_ref = x - d
+    keys = _cell_keys(x, WIDTH)
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        ukeys, box, whole = local_motion.bin_boxes(keys, x, x_ref, v)
+    finally:
+        numba.set_num_threads(before)
+    np.testing.assert_array_equal(ukeys, np.unique(keys))
+    disp = x - x_ref
+    for b in (0, len(ukeys) // 2, len(ukeys) - 1):
+        mine = keys == ukeys[b]
+        expected = np.concatenate([disp[mine].min(0), disp[mine].max(0), v[mine].min(0),
+                                   v[mine].max(0)])
+        np.testing.assert_array_equal(box[b], expected)
+    np.testing.assert_array_equal(whole, np.concatenate([x.min(0), x.max(0), v.min(0),
+                                                         v.max(0)]))
 
 
 def test_spans_are_the_union_boxes_of_adjacent_bins_and_bound_every_near_pair():

@@ -1,9 +1,16 @@
-"""The thread rules: cores shared among ranks, short passes on one thread, exact chunks."""
+"""The thread rules: cores shared among ranks, short passes on one thread, exact chunks, copies."""
 
 import numba
 import numpy as np
+import pytest
 
-from hybrid_fx.threads import chunk, threads_for, threads_per_rank
+from hybrid_fx.threads import (
+    MIN_ENTRIES_TO_FILL_ON_THREADS,
+    chunk,
+    copy,
+    threads_for,
+    threads_per_rank,
+)
 
 
 def test_ranks_share_the_cores_and_each_gets_at_least_one_thread():
@@ -25,3 +32,21 @@ def test_chunks_cover_the_range_once_in_order():
         assert all(a[1] == b[0] for a, b in zip(bounds, bounds[1:], strict=False))
         sizes = np.diff(np.array(bounds), axis=1).ravel()
         assert sizes.min() >= 0 and sizes.max() - sizes.min() <= 1
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_copy_gives_a_contiguous_exact_copy_of_any_view(threads):
+    if threads > numba.config.NUMBA_NUM_THREADS:
+        pytest.skip("numba has one thread here")
+    rng = np.random.default_rng(5)
+    y = rng.standard_normal((MIN_ENTRIES_TO_FILL_ON_THREADS // 3 + 7, 7))
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        for view in (y, y[:, :3], y[:, 6], y[::2, 3:6], y[:10, :3]):
+            out = copy(view)
+            assert out.flags.c_contiguous and out.shape == view.shape
+            np.testing.assert_array_equal(out, view)
+            assert not np.shares_memory(out, y)
+    finally:
+        numba.set_num_threads(before)
