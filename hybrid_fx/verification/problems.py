@@ -144,6 +144,64 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
                    steps=integ.steps, expected_speed=expected)
 
 
+def elastic_mode(comm: MPI.Comm, cell_size: float, *, geometry: str,
+                 scheme: str | None = None, cfl: float | None = None,
+                 density: str | None = None) -> dict[str, Any]:
+    """The long-wave speed from a body's fundamental mode; ``geometry`` "uniaxial" or "bar".
+
+    The body starts undeformed with v_z = V cos(pi z' / L) (z' from its lower face, L its
+    length along z), the free-free fundamental; the upper half's momentum less the lower
+    half's, over a central column, follows cos(omega t) with omega = pi c / L, and its first
+    zero crossing, at a quarter period L / (2 c), gives c. A front launched by a velocity
+    step (:func:`elastic_wave`) carries every wavelength down to the cell and spreads as it
+    runs (dispersion); a mode carries one, 2L long, and reads the speed at that wavelength:
+    the long-wave speed where L spans many cells.
+
+    Uniaxial: the plate of :func:`elastic_wave`, 1.2 cm thick (24 cells at 0.5 mm), 2.4 cm
+    wide so that the release from its sides reaches the column |x|, |y| < 1.5 mm after the
+    quarter period. Bar: the 2 mm square bar, 5 cm long. Linear viscosity off.
+    """
+    k, g, rho = ALUMINIUM.bulk_modulus, ALUMINIUM.shear_modulus, ALUMINIUM.density
+    if geometry == "uniaxial":
+        expected = float(np.sqrt((k + 4 / 3 * g) / rho))
+        length, size, column = 1.2, 2.4, 0.15
+    elif geometry == "bar":
+        expected = float(np.sqrt(9 * k * g / (3 * k + g) / rho))
+        length, size, column = 5.0, 0.2, 1.0
+    else:
+        raise ValueError(f"geometry: expected 'uniaxial' or 'bar', given {geometry!r}")
+    wall0 = time.perf_counter()
+    doc = {"scene": {"end_time": 1.0}, "resolution": {"cell_size": cell_size},
+           "numerics": {"viscosity_linear": 0.0},
+           "bodies": [{"type": "plate", "material": "aluminium", "thickness": length,
+                       "size": [size, size], "center": [0, 0, 0]}]}
+    sim = _sim(comm, doc, scheme=scheme, cfl=cfl, density=density)
+    integ, ps = sim.integrator, sim.model.particles
+    y = integ.state()
+    y[:, 5] = WAVE_SPEED * np.cos(np.pi * (ps.x[:, 2] + length / 2) / length) * ps.mass
+    integ.x.getArray()[:] = y.ravel()
+    inside = (np.abs(ps.x[:, 0]) < column) & (np.abs(ps.x[:, 1]) < column)
+    sign = np.where(ps.x[:, 2] < 0.0, 1.0, -1.0) * inside
+
+    def amplitude() -> float:
+        return comm.allreduce(float(np.dot(sign, integ.state()[:, 5])))
+
+    watch = _watch(sim)
+    t, a = [0.0], [amplitude()]
+    while a[-1] > 0.0:
+        if integ.time > length / expected:  # half a period: the mode never crossed zero
+            raise RuntimeError("the mode did not reverse within half its period")
+        watch(integ.step())
+        t.append(integ.time)
+        a.append(amplitude())
+    quarter = t[-2] + a[-2] * (t[-1] - t[-2]) / (a[-2] - a[-1])
+    speed = length / (2.0 * quarter)
+    n = comm.allreduce(sim.model.size_local)
+    wall = comm.allreduce(time.perf_counter() - wall0, op=MPI.MAX)
+    return _result(cell_size, n, wall, {"speed": speed / expected - 1.0},
+                   steps=integ.steps, expected_speed=expected)
+
+
 #: Fractions of the plateau whose first crossings a front's arrival averages, centred on
 #: the half (the level a single reading would take). The front rises in a staircase (the
 #: lattice's layers take the load in turn), so one level's crossing jumps by up to a step

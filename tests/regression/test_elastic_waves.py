@@ -3,10 +3,12 @@
 A velocity step inside one aluminium body (the upper half set moving at 20 m/s towards the
 lower half: a Riemann problem with no gap to close) launches an elastic compression wave; its
 speed is the distance between two planes over the difference of the times at which their mean
-particle velocity reaches the plateau (V/2): the mean first crossing of 20% to 80% of it
+particle velocity reaches the plateau (V/2): the mean first crossing of 30% to 70% of it
 (``front_arrival``). The measurement is
 :func:`hybrid_fx.verification.problems.elastic_wave` (also run by ``hybrid-fx verify``); the
 geometry of each case is described there. Linear viscosity off: the pulse is elastic.
+The front spreads as it runs (dispersion), so its levels lag the long-wave speed, which the
+bodies' fundamental modes read (:func:`hybrid_fx.verification.problems.elastic_mode`).
 """
 
 import numpy as np
@@ -14,7 +16,7 @@ import pytest
 from mpi4py import MPI
 
 from hybrid_fx.materials import ALUMINIUM
-from hybrid_fx.verification.problems import elastic_wave
+from hybrid_fx.verification.problems import elastic_mode, elastic_wave
 
 K, G, RHO = ALUMINIUM.bulk_modulus, ALUMINIUM.shear_modulus, ALUMINIUM.density
 
@@ -34,3 +36,21 @@ def test_slender_bar_wave_travels_at_sqrt_e_over_rho():
     young = 9 * K * G / (3 * K + G)
     assert r["expected_speed"] == pytest.approx(np.sqrt(young / RHO))
     assert abs(r["errors"]["speed"]) < 0.03
+
+
+def test_the_plates_thickness_mode_reads_the_longitudinal_speed():
+    # The 1.2 cm plate's free-free fundamental (24 cells through it at 0.5 mm) reverses at a
+    # quarter period L / 2c with c = sqrt((K + 4/3 G)/rho); particles alone would give
+    # sqrt(K/rho), 18% slow. Measured -0.27% (-1.18%, -0.39%, -0.73%, +0.31% at 1, 0.8, 0.6,
+    # 0.4 mm), where the step's front reads about -2% (its levels lag as it spreads).
+    r = elastic_mode(MPI.COMM_WORLD, 0.05, geometry="uniaxial")
+    assert r["expected_speed"] == pytest.approx(np.sqrt((K + 4 / 3 * G) / RHO))
+    assert abs(r["errors"]["speed"]) < 0.01
+
+
+def test_the_bars_fundamental_reads_sqrt_e_over_rho():
+    # The 5 cm bar's fundamental, 0.5 mm cells: measured -0.08% (+0.84% at 0.7 mm, -0.08% at
+    # 0.4 mm); the step's front reads -1.3% at 0.5 mm.
+    r = elastic_mode(MPI.COMM_WORLD, 0.05, geometry="bar")
+    assert r["expected_speed"] == pytest.approx(np.sqrt(9 * K * G / (3 * K + G) / RHO))
+    assert abs(r["errors"]["speed"]) < 0.005

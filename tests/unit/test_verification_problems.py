@@ -2,8 +2,14 @@
 
 import numpy as np
 import pytest
+from mpi4py import MPI
 
-from hybrid_fx.verification.problems import ARRIVAL_LEVELS, front_arrival
+from hybrid_fx.verification.problems import (
+    ARRIVAL_LEVELS,
+    elastic_mode,
+    elastic_wave,
+    front_arrival,
+)
 
 
 def test_a_linear_ramp_arrives_at_its_middle():
@@ -36,3 +42,9 @@ def test_a_front_that_never_arrives_is_an_error():
     t = np.linspace(0.0, 1.0, 11)
     with pytest.raises(RuntimeError, match="never reached"):
         front_arrival(t, 0.5 * t, 1.0)  # reaches half the plateau only
+
+
+@pytest.mark.parametrize("problem", [elastic_wave, elastic_mode])
+def test_an_unknown_wave_geometry_is_refused_before_any_mesh(problem):
+    with pytest.raises(ValueError, match="expected 'uniaxial' or 'bar', given 'rod'"):
+        problem(MPI.COMM_WORLD, 0.05, geometry="rod")
