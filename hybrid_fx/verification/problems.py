@@ -81,6 +81,29 @@ def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
     return _result(cell_size, r["particles"], r["wall_s"], errors, steps=r["steps"])
 
 
+def _elastic_body(comm: MPI.Comm, cell_size: float, geometry: str, *, length: float,
+                  size: float, **numerics: Any) -> tuple[Any, float]:
+    """An elastic wave's aluminium body, set up, and the wave's analytic speed [cm/us].
+
+    The plate is ``size`` wide and ``length`` [cm] along z, centred at 0, with linear
+    viscosity off (at 20 m/s a pulse is elastic); the speed is sqrt((K + 4/3 G)/rho) for
+    "uniaxial" strain and sqrt(E/rho) for a "bar".
+    """
+    k, g, rho = ALUMINIUM.bulk_modulus, ALUMINIUM.shear_modulus, ALUMINIUM.density
+    doc = {"scene": {"end_time": 1.0}, "resolution": {"cell_size": cell_size},
+           "numerics": {"viscosity_linear": 0.0},
+           "bodies": [{"type": "plate", "material": "aluminium", "thickness": length,
+                       "size": [size, size], "center": [0, 0, 0]}]}
+    uniaxial = geometry == "uniaxial"
+    return _sim(comm, doc, **numerics), float(np.sqrt(
+        (k + 4 / 3 * g) / rho if uniaxial else 9 * k * g / (3 * k + g) / rho))
+
+
+def _check_geometry(geometry: str) -> None:
+    if geometry not in ("uniaxial", "bar"):
+        raise ValueError(f"geometry: expected 'uniaxial' or 'bar', given {geometry!r}")
+
+
 def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
                  scheme: str | None = None, cfl: float | None = None,
                  viscous_safety: float | None = None, density: str | None = None
@@ -92,25 +115,19 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
     both planes). Bar: a 2 mm square bar 5 cm long, planes 8 and 23 mm from the step (4+
     widths, for the bar wave to form). Linear viscosity off: at 20 m/s the pulse is elastic.
     """
-    k, g, rho = ALUMINIUM.bulk_modulus, ALUMINIUM.shear_modulus, ALUMINIUM.density
+    _check_geometry(geometry)
     if geometry == "uniaxial":
-        expected = float(np.sqrt((k + 4 / 3 * g) / rho))
         thickness, size, planes, column, tail = 1.2, 1.6, (-0.15, -0.45), 0.15, 0.15
-    elif geometry == "bar":
-        expected = float(np.sqrt(9 * k * g / (3 * k + g) / rho))
+    else:
         # The bar's front is spread (dispersion): run until just before the far end's
         # reflection reaches the second plane (2.7 cm of travel; 2.55 here), so that it passes the
         # arrival levels there.
         thickness, size, planes, column, tail = 5.0, 0.2, (-0.8, -2.3), 1.0, 0.25
-    else:
-        raise ValueError(f"geometry: expected 'uniaxial' or 'bar', given {geometry!r}")
     wall0 = time.perf_counter()
-    doc = {"scene": {"end_time": 1.0}, "resolution": {"cell_size": cell_size},
-           "numerics": {"viscosity_linear": 0.0},
-           "bodies": [{"type": "plate", "material": "aluminium", "thickness": thickness,
-                       "size": [size, size], "center": [0, 0, 0]}]}
-    sim = _sim(comm, doc, scheme=scheme, cfl=cfl, viscous_safety=viscous_safety,
-               density=density)
+    sim, expected = _elastic_body(comm, cell_size, geometry, length=thickness, size=size,
+                                  scheme=scheme, cfl=cfl, viscous_safety=viscous_safety,
+                                  density=density)
+    rho = ALUMINIUM.density
     integ, ps = sim.integrator, sim.model.particles
     y = integ.state()
     upper = ps.x[:, 2] > 0.0
@@ -161,21 +178,11 @@ def elastic_mode(comm: MPI.Comm, cell_size: float, *, geometry: str,
     wide so that the release from its sides reaches the column |x|, |y| < 1.5 mm after the
     quarter period. Bar: the 2 mm square bar, 5 cm long. Linear viscosity off.
     """
-    k, g, rho = ALUMINIUM.bulk_modulus, ALUMINIUM.shear_modulus, ALUMINIUM.density
-    if geometry == "uniaxial":
-        expected = float(np.sqrt((k + 4 / 3 * g) / rho))
-        length, size, column = 1.2, 2.4, 0.15
-    elif geometry == "bar":
-        expected = float(np.sqrt(9 * k * g / (3 * k + g) / rho))
-        length, size, column = 5.0, 0.2, 1.0
-    else:
-        raise ValueError(f"geometry: expected 'uniaxial' or 'bar', given {geometry!r}")
+    _check_geometry(geometry)
+    length, size, column = (1.2, 2.4, 0.15) if geometry == "uniaxial" else (5.0, 0.2, 1.0)
     wall0 = time.perf_counter()
-    doc = {"scene": {"end_time": 1.0}, "resolution": {"cell_size": cell_size},
-           "numerics": {"viscosity_linear": 0.0},
-           "bodies": [{"type": "plate", "material": "aluminium", "thickness": length,
-                       "size": [size, size], "center": [0, 0, 0]}]}
-    sim = _sim(comm, doc, scheme=scheme, cfl=cfl, density=density)
+    sim, expected = _elastic_body(comm, cell_size, geometry, length=length, size=size,
+                                  scheme=scheme, cfl=cfl, density=density)
     integ, ps = sim.integrator, sim.model.particles
     y = integ.state()
     y[:, 5] = WAVE_SPEED * np.cos(np.pi * (ps.x[:, 2] + length / 2) / length) * ps.mass
