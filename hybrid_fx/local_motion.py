@@ -177,11 +177,11 @@ def bin_boxes(keys: npt.NDArray[np.int64], x: npt.NDArray[np.float64],
     n = keys.shape[0]
     nt = threads_for(n, MIN_PARTICLES_PER_THREAD)
     ukeys, box, extent, count = _boxes_by_chunk(keys, x, x_ref, v, nt)
-    lo = [n * t // nt for t in range(nt)]
     out_keys, out_box = ukeys[:count[0]].copy(), box[:count[0]].copy()
     for t in range(1, nt):
-        out_keys, out_box, _ = merge_boxes(out_keys, out_box, ukeys[lo[t]:lo[t] + count[t]],
-                                           box[lo[t]:lo[t] + count[t]])
+        lo = chunk(n, t, nt)[0]  # thread t's bins start where its rows do
+        out_keys, out_box, _ = merge_boxes(out_keys, out_box, ukeys[lo:lo + count[t]],
+                                           box[lo:lo + count[t]])
     lows, highs = [0, 1, 2, 6, 7, 8], [3, 4, 5, 9, 10, 11]
     whole = np.empty(12)
     whole[lows] = extent[:, lows].min(axis=0)

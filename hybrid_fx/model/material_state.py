@@ -56,7 +56,7 @@ class MaterialState:
 
     def entropy(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Total entropy S = m c_v ln X of each owned particle [Mbar cm3/kK] from X (n,)."""
-        return self.mass * self.cv * np.log(np.maximum(x, X_MIN))
+        return self.mass * self.specific_entropy(x)
 
     def entropy_variable(self, entropy: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """X = exp(S / (m c_v)) of each owned particle for its total entropy S (n,)."""

@@ -81,27 +81,33 @@ def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
     return _result(cell_size, r["particles"], r["wall_s"], errors, steps=r["steps"])
 
 
-def _elastic_body(comm: MPI.Comm, cell_size: float, geometry: str, *, length: float,
-                  size: float, **numerics: Any) -> tuple[Any, float]:
-    """An elastic wave's aluminium body, set up, and the wave's analytic speed [cm/us].
+def wave_speed(geometry: str) -> float:
+    """Aluminium's analytic elastic wave speed [cm/us] in ``geometry``.
 
-    The plate is ``size`` wide and ``length`` [cm] along z, centred at 0, with linear
-    viscosity off (at 20 m/s a pulse is elastic); the speed is sqrt((K + 4/3 G)/rho) for
-    "uniaxial" strain and sqrt(E/rho) for a "bar".
+    sqrt((K + 4/3 G) / rho) under "uniaxial" strain, sqrt(E / rho) along a slender "bar".
+
+    Raises:
+        ValueError: Another geometry (before any mesh or collective call).
     """
     k, g, rho = ALUMINIUM.bulk_modulus, ALUMINIUM.shear_modulus, ALUMINIUM.density
+    if geometry == "uniaxial":
+        return float(np.sqrt((k + 4 / 3 * g) / rho))
+    if geometry == "bar":
+        return float(np.sqrt(9 * k * g / (3 * k + g) / rho))
+    raise ValueError(f"geometry: expected 'uniaxial' or 'bar', given {geometry!r}")
+
+
+def _elastic_body(comm: MPI.Comm, cell_size: float, *, length: float, size: float,
+                  **numerics: Any):
+    """An elastic wave's aluminium plate, set up: ``size`` wide, ``length`` along z [cm].
+
+    Centred at 0, linear viscosity off (at 20 m/s a pulse is elastic).
+    """
     doc = {"scene": {"end_time": 1.0}, "resolution": {"cell_size": cell_size},
            "numerics": {"viscosity_linear": 0.0},
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": length,
                        "size": [size, size], "center": [0, 0, 0]}]}
-    uniaxial = geometry == "uniaxial"
-    return _sim(comm, doc, **numerics), float(np.sqrt(
-        (k + 4 / 3 * g) / rho if uniaxial else 9 * k * g / (3 * k + g) / rho))
-
-
-def _check_geometry(geometry: str) -> None:
-    if geometry not in ("uniaxial", "bar"):
-        raise ValueError(f"geometry: expected 'uniaxial' or 'bar', given {geometry!r}")
+    return _sim(comm, doc, **numerics)
 
 
 def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
@@ -115,7 +121,7 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
     both planes). Bar: a 2 mm square bar 5 cm long, planes 8 and 23 mm from the step (4+
     widths, for the bar wave to form). Linear viscosity off: at 20 m/s the pulse is elastic.
     """
-    _check_geometry(geometry)
+    expected = wave_speed(geometry)
     if geometry == "uniaxial":
         thickness, size, planes, column, tail = 1.2, 1.6, (-0.15, -0.45), 0.15, 0.15
     else:
@@ -124,9 +130,8 @@ def elastic_wave(comm: MPI.Comm, cell_size: float, *, geometry: str,
         # arrival levels there.
         thickness, size, planes, column, tail = 5.0, 0.2, (-0.8, -2.3), 1.0, 0.25
     wall0 = time.perf_counter()
-    sim, expected = _elastic_body(comm, cell_size, geometry, length=thickness, size=size,
-                                  scheme=scheme, cfl=cfl, viscous_safety=viscous_safety,
-                                  density=density)
+    sim = _elastic_body(comm, cell_size, length=thickness, size=size, scheme=scheme, cfl=cfl,
+                        viscous_safety=viscous_safety, density=density)
     rho = ALUMINIUM.density
     integ, ps = sim.integrator, sim.model.particles
     y = integ.state()
@@ -178,11 +183,11 @@ def elastic_mode(comm: MPI.Comm, cell_size: float, *, geometry: str,
     wide so that the release from its sides reaches the column |x|, |y| < 1.5 mm after the
     quarter period. Bar: the 2 mm square bar, 5 cm long. Linear viscosity off.
     """
-    _check_geometry(geometry)
+    expected = wave_speed(geometry)
     length, size, column = (1.2, 2.4, 0.15) if geometry == "uniaxial" else (5.0, 0.2, 1.0)
     wall0 = time.perf_counter()
-    sim, expected = _elastic_body(comm, cell_size, geometry, length=length, size=size,
-                                  scheme=scheme, cfl=cfl, density=density)
+    sim = _elastic_body(comm, cell_size, length=length, size=size, scheme=scheme, cfl=cfl,
+                        density=density)
     integ, ps = sim.integrator, sim.model.particles
     y = integ.state()
     y[:, 5] = WAVE_SPEED * np.cos(np.pi * (ps.x[:, 2] + length / 2) / length) * ps.mass
@@ -191,7 +196,9 @@ def elastic_mode(comm: MPI.Comm, cell_size: float, *, geometry: str,
     sign = np.where(ps.x[:, 2] < 0.0, 1.0, -1.0) * inside
 
     def amplitude() -> float:
-        return comm.allreduce(float(np.dot(sign, integ.state()[:, 5])))
+        # Read in place: the momenta p_z are column 5 of the solution's (n, 7) rows.
+        pz = integ.x.getArray(readonly=True).reshape(-1, y.shape[1])[:, 5]
+        return comm.allreduce(float(np.dot(sign, pz)))
 
     watch = _watch(sim)
     t, a = [0.0], [amplitude()]

@@ -21,36 +21,29 @@ from hybrid_fx.verification.problems import elastic_mode, elastic_wave
 K, G, RHO = ALUMINIUM.bulk_modulus, ALUMINIUM.shear_modulus, ALUMINIUM.density
 
 
-def test_uniaxial_strain_wave_travels_at_the_longitudinal_speed():
-    # 0.5 mm cells, 1.6 cm wide: sqrt((K + 4/3 G)/rho) = 6.51 km/s; particles alone would
-    # give sqrt(K/rho). Measured -1.6% (-1.5% to -2.1% over CFL 0.36-0.44).
-    r = elastic_wave(MPI.COMM_WORLD, 0.05, geometry="uniaxial")
-    assert r["expected_speed"] == pytest.approx(np.sqrt((K + 4 / 3 * G) / RHO))
+#: The analytic speeds, written out here apart from the problems' own.
+ANALYTIC = {"uniaxial": np.sqrt((K + 4 / 3 * G) / RHO),  # 6.51 km/s
+            "bar": np.sqrt(9 * K * G / (3 * K + G) / RHO)}  # sqrt(E/rho), 5.20 km/s
+
+
+# Uniaxial: 0.5 mm cells, 1.6 cm wide; particles alone would give sqrt(K/rho). Measured
+# -1.6% (-1.5% to -2.1% over CFL 0.36-0.44). Bar: a 2 mm square bar, 5 cm long, 0.5 mm
+# cells. Measured -1.3% (+0.9%, -0.8%, -1.3% at 0.7, 0.4, 0.33 mm).
+@pytest.mark.parametrize("geometry", ["uniaxial", "bar"])
+def test_a_steps_front_travels_at_the_waves_speed(geometry):
+    r = elastic_wave(MPI.COMM_WORLD, 0.05, geometry=geometry)
+    assert r["expected_speed"] == pytest.approx(ANALYTIC[geometry])
     assert abs(r["errors"]["speed"]) < 0.03
 
 
-def test_slender_bar_wave_travels_at_sqrt_e_over_rho():
-    # A 2 mm square bar, 5 cm long, 0.5 mm cells: sqrt(E/rho) = 5.20 km/s. Measured -1.3%
-    # (+0.9%, -0.8%, -1.3% at 0.7, 0.4, 0.33 mm).
-    r = elastic_wave(MPI.COMM_WORLD, 0.05, geometry="bar")
-    young = 9 * K * G / (3 * K + G)
-    assert r["expected_speed"] == pytest.approx(np.sqrt(young / RHO))
-    assert abs(r["errors"]["speed"]) < 0.03
-
-
-def test_the_plates_thickness_mode_reads_the_longitudinal_speed():
-    # The 1.2 cm plate's free-free fundamental (24 cells through it at 0.5 mm) reverses at a
-    # quarter period L / 2c with c = sqrt((K + 4/3 G)/rho); particles alone would give
-    # sqrt(K/rho), 18% slow. Measured -0.27% (-1.18%, -0.39%, -0.73%, +0.31% at 1, 0.8, 0.6,
-    # 0.4 mm), where the step's front reads about -2% (its levels lag as it spreads).
-    r = elastic_mode(MPI.COMM_WORLD, 0.05, geometry="uniaxial")
-    assert r["expected_speed"] == pytest.approx(np.sqrt((K + 4 / 3 * G) / RHO))
-    assert abs(r["errors"]["speed"]) < 0.01
-
-
-def test_the_bars_fundamental_reads_sqrt_e_over_rho():
-    # The 5 cm bar's fundamental, 0.5 mm cells: measured -0.08% (+0.84% at 0.7 mm, -0.08% at
-    # 0.4 mm); the step's front reads -1.3% at 0.5 mm.
-    r = elastic_mode(MPI.COMM_WORLD, 0.05, geometry="bar")
-    assert r["expected_speed"] == pytest.approx(np.sqrt(9 * K * G / (3 * K + G) / RHO))
-    assert abs(r["errors"]["speed"]) < 0.005
+# Uniaxial: the 1.2 cm plate's free-free fundamental (24 cells through it at 0.5 mm)
+# reverses at a quarter period L / 2c; particles alone would give sqrt(K/rho), 18% slow.
+# Measured -0.27% (-1.18%, -0.39%, -0.73%, +0.31% at 1, 0.8, 0.6, 0.4 mm), where the step's
+# front reads about -2% (its levels lag as it spreads). Bar: the 5 cm bar's fundamental,
+# 0.5 mm cells: measured -0.08% (+0.84% at 0.7 mm, -0.08% at 0.4 mm); the step's front
+# reads -1.3% at 0.5 mm.
+@pytest.mark.parametrize(("geometry", "bound"), [("uniaxial", 0.01), ("bar", 0.005)])
+def test_a_bodys_fundamental_reads_the_long_wave_speed(geometry, bound):
+    r = elastic_mode(MPI.COMM_WORLD, 0.05, geometry=geometry)
+    assert r["expected_speed"] == pytest.approx(ANALYTIC[geometry])
+    assert abs(r["errors"]["speed"]) < bound
