@@ -57,7 +57,7 @@ class EvaluationInputs:
         a_l: Local m P / rho^2 [Mbar cm6/g].
         a_ref_l: The same where eq 4's bond terms count, 0 where they drop out.
         c_l, th_l: Local sound speeds [cm/us] and temperatures [kK].
-        g_l, q_l, spring_l: The stencil's bond factors (None for eq 4 alone;
+        g_l, q_l, spring_l, shift_l: The stencil's bond factors (None for eq 4 alone;
             :meth:`hybrid_fx.particles.stencil_density.StencilTerms.factors`).
         rho, c, theta, pressure: Owned density [g/cm3], sound speed [cm/us], temperature
             [kK] and pressure [Mbar].
@@ -82,6 +82,7 @@ class EvaluationInputs:
     g_l: npt.NDArray[np.float64] | None
     q_l: npt.NDArray[np.float64] | None
     spring_l: npt.NDArray[np.float64] | None
+    shift_l: npt.NDArray[np.float64] | None
     rho: npt.NDArray[np.float64]
     c: npt.NDArray[np.float64]
     theta: npt.NDArray[np.float64]

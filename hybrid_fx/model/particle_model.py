@@ -261,7 +261,8 @@ class ParticleModel:
                             pass_level=pass_level)
         if self.density_model.stencil is not None:
             deformation.bond_forces(self.density_model.bonds, ev.xl, nb.x0, ev.g_l, ev.q_l,
-                                    ev.spring_l, force, level=level, pass_level=pass_level)
+                                    ev.spring_l, ev.shift_l, force, level=level,
+                                    pass_level=pass_level)
 
     def evaluation_inputs(self, t: float, y: npt.NDArray[np.float64],
                           extra: tuple[npt.NDArray[np.float64], ...] = ()
@@ -288,11 +289,11 @@ class ParticleModel:
         rho_o = dens.rho
         u, p, theta, c = self.material_state.evaluate(rho_o, y[:, 6])
         a = m * p / rho_o**2
-        g_l = q_l = spring_l = None
+        g_l = q_l = spring_l = shift_l = None
         if dens.stencil is not None:
-            # The bond terms' factors a_ref, q_i, G_i and the fade's spring (0 where the
-            # stencil term does not count), to the halo with a, c and theta.
-            a_l, c_l, th_l, a_ref_l, q_l, g_l, spring_l, *extra_l = nb.local_columns(
+            # The bond terms' factors a_ref, q_i, G_i, the fade's spring and the translation's
+            # shift (0 where the stencil term does not count), to the halo with a, c, theta.
+            a_l, c_l, th_l, a_ref_l, q_l, g_l, spring_l, shift_l, *extra_l = nb.local_columns(
                 (a, c, theta, *dens.stencil.factors(a), *extra))
         else:
             a_l, c_l, th_l, *extra_l = nb.local_columns((a, c, theta, *extra))
@@ -301,7 +302,7 @@ class ParticleModel:
         return EvaluationInputs(
             x=x, v=v, travel=nb.travel_step, xl=xl, vl=vl, mass_l=mass_l, rho0_l=rho0_l,
             h_l=h_l, nhat_l=nhat_l, cv_l=cv_l, a_l=a_l, a_ref_l=a_ref_l, c_l=c_l, th_l=th_l,
-            g_l=g_l, q_l=q_l, spring_l=spring_l, rho=rho_o, c=c, theta=theta, pressure=p,
+            g_l=g_l, q_l=q_l, spring_l=spring_l, shift_l=shift_l, rho=rho_o, c=c, theta=theta, pressure=p,
             stencil_active=None if dens.stencil is None else dens.stencil.active,
             rebuilds=nb.rebuilds), list(extra_l)
 

@@ -56,6 +56,17 @@ NONAFFINE_FADE = (0.005, 0.02)
 #: (docs/method.md).
 CRUSH_FADE = (3.0, 4.5)
 
+#: kappa: the density a stencil's translation against its neighbours adds, per unit of its
+#: share of the misfit eta_t = n |t|^2 / tr A, in rho0 [-]. The translation is the centre
+#: sublattice's shift against the corners, which no F sees. Eq 4 alone resists it at small
+#: compression but not under strong uniaxial compression, where the bonds lie nearly across
+#: the shift and their lengths fall with it: on a BCC stencil compressed along z by
+#: lambda = 0.6, 0.5, 0.4, 0.33 (rho0 / lambda up to the compression fade), eq 4's density
+#: falls by 0.65, 1.37, 2.15, 2.69 rho0 eta_t (the shift as far as 0.2 of a cell), so the
+#: shocked lattice of a 10-20 km/s impact buckled into it (docs/method.md). 4 keeps the mode
+#: stiff up to the compression fade; it is 0 under every affine map, so exactness is kept.
+SUBLATTICE_STIFFNESS = 4.0
+
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _zero_matrix(m, i):
@@ -120,15 +131,6 @@ def _affine_bond(f, i, d0, d1, d2, r0, scale, k, dk_df):
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _misfit(f, i, c0, c1, c2, d0, d1, d2):
-    """|d - F_i D|^2 of one bond (even in the bond's direction)."""
-    r0 = c0 - (f[i, 0, 0] * d0 + f[i, 0, 1] * d1 + f[i, 0, 2] * d2)
-    r1 = c1 - (f[i, 1, 0] * d0 + f[i, 1, 1] * d1 + f[i, 1, 2] * d2)
-    r2 = c2 - (f[i, 2, 0] * d0 + f[i, 2, 1] * d1 + f[i, 2, 2] * d2)
-    return r0 * r0 + r1 * r1 + r2 * r2
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
 def _smooth_fade(x, start, end):
     """(psi, dpsi/dx): 1 up to start, a C1 smoothstep to 0 at end (both fades)."""
     if x <= start:
@@ -141,11 +143,13 @@ def _smooth_fade(x, start, end):
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _kernel_sum(i, start, other, rest, x, x0, f, active, rho0, nhat, k, dk_df, resid):
+def _kernel_sum(i, start, other, rest, x, x0, f, active, rho0, nhat, k, dk_df, resid,
+                misfit_sum, bond_sum_0):
     """K_i = eq4_i(F_i D) - rho0_i, dK_i/dF and the fit's residual of particle i.
 
-    The per-particle arrays (f, active, nhat, k, dk_df, resid) hold the owned particles
-    only (their length n), as the bonds do; bond ends at n or beyond are halo particles.
+    The per-particle arrays (f, active, nhat, k, dk_df, resid, misfit_sum, bond_sum_0) hold
+    the owned particles only (their length n), as the bonds do; bond ends at n or beyond are
+    halo particles.
 
     Args:
         i: The particle.
@@ -163,28 +167,49 @@ def _kernel_sum(i, start, other, rest, x, x0, f, active, rho0, nhat, k, dk_df, r
         dk_df: Out, (n, 3, 3) dK_i/dF_i (0 where not active) [g/cm3].
         resid: Out, (n,) sum_j |d_ij - F_i D_ij|^2, the least-squares residual (0 where
             not active) [cm2].
+        misfit_sum: Out, (n, 3) sum_j (d_ij - F_i D_ij), nhat_i times the stencil's
+            translation against its neighbours (0 where not active) [cm].
+        bond_sum_0: Out, (n, 3) sum_j D_ij (0 inside a regular lattice; 0 where not
+            active) [cm].
     """
     # Zeroed here, row by row, rather than filled beforehand: the rows are then in cache
     # for the sums (a separate fill of (n, 3, 3) was a pass over memory).
     k[i] = 0.0
     resid[i] = 0.0
     _zero_matrix(dk_df, i)
-    if not active[i]:
-        return
-    for b in range(start[i], start[i + 1]):
-        j = other[b]
-        d0 = x0[j, 0] - x0[i, 0]
-        d1 = x0[j, 1] - x0[i, 1]
-        d2 = x0[j, 2] - x0[i, 2]
-        _affine_bond(f, i, d0, d1, d2, rest[b], rho0[j] / nhat[i], k, dk_df)
-        resid[i] += _misfit(f, i, x[j, 0] - x[i, 0], x[j, 1] - x[i, 1],
-                            x[j, 2] - x[i, 2], d0, d1, d2)
+    t0 = t1 = t2 = s0 = s1 = s2 = 0.0
+    if active[i]:
+        for b in range(start[i], start[i + 1]):
+            j = other[b]
+            d0 = x0[j, 0] - x0[i, 0]
+            d1 = x0[j, 1] - x0[i, 1]
+            d2 = x0[j, 2] - x0[i, 2]
+            _affine_bond(f, i, d0, d1, d2, rest[b], rho0[j] / nhat[i], k, dk_df)
+            m0 = x[j, 0] - x[i, 0] - (f[i, 0, 0] * d0 + f[i, 0, 1] * d1 + f[i, 0, 2] * d2)
+            m1 = x[j, 1] - x[i, 1] - (f[i, 1, 0] * d0 + f[i, 1, 1] * d1 + f[i, 1, 2] * d2)
+            m2 = x[j, 2] - x[i, 2] - (f[i, 2, 0] * d0 + f[i, 2, 1] * d1 + f[i, 2, 2] * d2)
+            resid[i] += m0 * m0 + m1 * m1 + m2 * m2
+            t0 += m0
+            t1 += m1
+            t2 += m2
+            s0 += d0
+            s1 += d1
+            s2 += d2
+    misfit_sum[i, 0], misfit_sum[i, 1], misfit_sum[i, 2] = t0, t1, t2
+    bond_sum_0[i, 0], bond_sum_0[i, 1], bond_sum_0[i, 2] = s0, s1, s2
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _correction(i, active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, b, fade_start,
-                fade_end, crush_start, crush_end, correction, dcorr, spring, eta):
-    """The correction w_i psi_i phi_i e_i of particle i and its factors for the bond forces.
+def _correction(i, active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, misfit_sum, bond_sum_0,
+                count, trace_a, b, fade_start, fade_end, crush_start, crush_end, stiffness,
+                correction, dcorr, spring, eta, shift):
+    """The correction w_i psi_i phi_i E_i of particle i and its factors for the bond forces.
+
+    With t_i = misfit_sum_i / n_i the stencil's mean misfit (its translation against its
+    neighbours, the centre sublattice's shift against the corners: 0 under every affine
+    map), the misfit splits into eta_t = n_i |t_i|^2 / tr A_i and the rest,
+    eta_i = resid_i / tr A_i - eta_t. The fade psi reads the rest only, and the translation
+    adds kappa rho0 eta_t to the excess: E_i = e_i + kappa rho0_i eta_t.
 
     Args:
         i: The particle.
@@ -196,6 +221,9 @@ def _correction(i, active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, b,
         f_inv_t: (n, 3, 3) F_i^-T.
         dk_df: (n, 3, 3) dK_i/dF_i [g/cm3].
         resid: The least-squares residual sum_j |d_ij - F_i D_ij|^2 [cm2].
+        misfit_sum: (n, 3) sum_j (d_ij - F_i D_ij) [cm].
+        bond_sum_0: (n, 3) sum_j D_ij [cm].
+        count: Reference bonds of each particle (n_i; all present where active).
         trace_a: sum_j |D_ij|^2 = tr A_i [cm2].
         b: (n, 3, 3) B_i = F_i A_i, so that spring_i B_i A_i^-1 = spring_i F_i.
         fade_start: The non-affinity eta where psi starts to fall from 1 [-]
@@ -204,52 +232,66 @@ def _correction(i, active, w, rho0, rho_f, k, f_inv_t, dk_df, resid, trace_a, b,
         crush_start: The compression rho_F / rho0 where phi starts to fall from 1 [-]
             (:data:`CRUSH_FADE`).
         crush_end: The compression where phi reaches 0 [-].
-        correction: Out, w_i psi_i phi_i e_i, e_i = max(rho_F - rho0, 0) - K_i (0 where not
+        stiffness: kappa, the translation's density per unit eta_t, in rho0 [-]
+            (:data:`SUBLATTICE_STIFFNESS`).
+        correction: Out, w_i psi_i phi_i E_i, e_i = max(rho_F - rho0, 0) - K_i (0 where not
             active) [g/cm3], phi_i the compression fade (:data:`CRUSH_FADE`, in
             c = rho_F / rho0); a_i times it is the stretch fade's factor q_i.
         dcorr: Out, (n, 3, 3) the factor of G_i / a_i before A^-1:
-            w_i psi_i (phi_i (rho_F F^-T [rho_F > rho0] + dK_i/dF) + e_i phi'_i c_i F^-T)
-            + spring_i B_i [g/cm3] (minus the correction's gradient; dc/dF = -c F^-T).
-        spring: Out, d(rho_ref)/d(eta) * 2 / tr A = 2 w_i e_i phi_i psi'_i / tr A_i
-            [g/cm5]. With
-            d(eta_i)/d(d_ij) = 2 (d_ij - F_i D_ij) / tr A_i (the residual's gradient in F
-            vanishes: F is its minimiser), particle i's term pushes j by
-            -a_i spring_i d_ij (the central term of
+            w_i psi_i (phi_i (rho_F F^-T [rho_F > rho0] + dK_i/dF) + E_i phi'_i c_i F^-T)
+            + spring_i B_i + s_i t_i (sum_j D_ij)^T [g/cm3] (minus the correction's
+            gradient; dc/dF = -c F^-T).
+        spring: Out, d(rho_ref)/d(eta) * 2 / tr A = 2 w_i E_i phi_i psi'_i / tr A_i
+            [g/cm5]. With d(eta_i)/d(d_ij) = 2 (d_ij - F_i D_ij - t_i) / tr A_i at fixed
+            F (the residual's gradient in F vanishes: F is its minimiser; the
+            translation's, -2 n_i t_i (sum_j D_ij)^T / n_i, is the G-form term above),
+            particle i's term pushes j by -a_i spring_i d_ij (the central term of
             :func:`hybrid_fx.particles.deformation.bond_forces`) + a_i spring_i F_i D_ij
             (in G_i, through dcorr's spring_i B_i).
-        eta: Out, the non-affinity resid / tr A [-].
+        eta: Out, the non-affinity without the translation, eta_i [-].
+        shift: Out, (n, 3) s_i t_i with s_i = 2 w_i psi_i phi_i kappa rho0_i / tr A_i
+            - spring_i [g/cm4]: particle i's term pushes every bond's far end j by
+            -a_i s_i t_i and i by the opposite.
     """
     correction[i] = 0.0
     spring[i] = 0.0
     eta[i] = 0.0
+    shift[i, 0] = shift[i, 1] = shift[i, 2] = 0.0
     _zero_matrix(dcorr, i)
     if not active[i]:
         return
-    eta[i] = resid[i] / trace_a[i]
+    t0, t1, t2 = (misfit_sum[i, 0] / count[i], misfit_sum[i, 1] / count[i],
+                  misfit_sum[i, 2] / count[i])
+    eta_t = count[i] * (t0 * t0 + t1 * t1 + t2 * t2) / trace_a[i]
+    eta[i] = max(resid[i] / trace_a[i] - eta_t, 0.0)
     psi, dpsi = _smooth_fade(eta[i], fade_start, fade_end)
     crush = rho_f[i] / rho0[i]
     phi, dphi = _smooth_fade(crush, crush_start, crush_end)
     if psi == 0.0 or phi == 0.0:
         return
     compressed = rho_f[i] > rho0[i]
-    e = (rho_f[i] - rho0[i] if compressed else 0.0) - k[i]
+    e = (rho_f[i] - rho0[i] if compressed else 0.0) - k[i] + stiffness * rho0[i] * eta_t
     correction[i] = w[i] * psi * phi * e
     spring[i] = 2.0 * w[i] * e * phi * dpsi / trace_a[i]
-    # -d(w psi phi e)/dF through phi: dc/dF = -c F^-T, and dcorr carries -dC/dF.
+    s = 2.0 * w[i] * psi * phi * stiffness * rho0[i] / trace_a[i] - spring[i]
+    shift[i, 0], shift[i, 1], shift[i, 2] = s * t0, s * t1, s * t2
+    # -d(w psi phi E)/dF through phi: dc/dF = -c F^-T, and dcorr carries -dC/dF.
     through_crush = w[i] * psi * e * dphi * crush
     for r in range(3):
+        t = shift[i, r]
         for c in range(3):
             g = dk_df[i, r, c]
             if compressed:
                 g += rho_f[i] * f_inv_t[i, r, c]
             dcorr[i, r, c] = (w[i] * psi * phi * g + through_crush * f_inv_t[i, r, c]
-                              + spring[i] * b[i, r, c])
+                              + spring[i] * b[i, r, c] + t * bond_sum_0[i, c])
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def affine_stencil(bonds, x, x0, a_inv, usable, nhat, rho0_local, trace_a, fade_start,
-                   fade_end, crush_start, crush_end, b, count, w, f, f_inv_t, rho_f, active,
-                   k, dk_df, resid, correction, dcorr, spring, eta):
+                   fade_end, crush_start, crush_end, stiffness, b, count, w, f, f_inv_t,
+                   rho_f, active, k, dk_df, resid, misfit_sum, bond_sum_0, correction, dcorr,
+                   spring, eta, shift):
     """The four passes of the correction, particle by particle in one pass; local.
 
     :func:`hybrid_fx.particles.deformation.bond_sums` (into b, count and w, all written:
@@ -267,8 +309,8 @@ def affine_stencil(bonds, x, x0, a_inv, usable, nhat, rho0_local, trace_a, fade_
         _affine_gradient(i, b, a_inv, usable, count, nhat, w, rho0_local, f, f_inv_t, rho_f,
                          active)
         _kernel_sum(i, start, other, rest, x, x0, f, active, rho0_local, nhat, k, dk_df,
-                    resid)
-        _correction(i, active, w, rho0_local, rho_f, k, f_inv_t, dk_df, resid, trace_a, b,
-                    fade_start, fade_end, crush_start, crush_end, correction, dcorr, spring,
-                    eta)
+                    resid, misfit_sum, bond_sum_0)
+        _correction(i, active, w, rho0_local, rho_f, k, f_inv_t, dk_df, resid, misfit_sum,
+                    bond_sum_0, count, trace_a, b, fade_start, fade_end, crush_start,
+                    crush_end, stiffness, correction, dcorr, spring, eta, shift)
 

@@ -344,8 +344,8 @@ def gradient_density(b, a_inv, usable, count, nhat, w, rho0, rho_kernel, rho_eff
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, level, pass_level,
-                     force):
+def _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, shift, level,
+                     pass_level, force):
     """:func:`bond_forces` of the bonds of owned particles [lo, hi); each bond once."""
     for i in range(lo, hi):
         for k in range(start[i], start[i + 1]):
@@ -374,31 +374,33 @@ def _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, level, pas
                       + (wi * g[i, 3 * a + 1] + wj * g[j, 3 * a + 1]) * d1
                       + (wi * g[i, 3 * a + 2] + wj * g[j, 3 * a + 2]) * d2)
                 e = ex if a == 0 else (ey if a == 1 else ez)
-                force[j, a] += fa - c * e
-                force[i, a] -= fa - c * e
+                fa += wj * shift[j, a] - wi * shift[i, a] - c * e
+                force[j, a] += fa
+                force[i, a] -= fa
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, level, pass_level, force):
+def _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, shift, level, pass_level,
+                        force):
     n = start.shape[0] - 1
     buf = np.empty((nt, force.shape[0], 3))  # bonds push both ends: one sum per thread
     for t in numba.prange(nt):
         buf[t] = 0.0
         lo, hi = chunk(n, t, nt)
-        _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, level, pass_level,
-                         buf[t])
+        _bond_force_rows(lo, hi, start, other, rest, x, x0, g, q, spring, shift, level,
+                         pass_level, buf[t])
     for i in numba.prange(force.shape[0]):
         for t in range(nt):
             for a in range(3):
                 force[i, a] += buf[t, i, a]
 
 
-def bond_forces(bonds, x, x0, g, q, spring, force, *, level=None, pass_level=0):
+def bond_forces(bonds, x, x0, g, q, spring, shift, force, *, level=None, pass_level=0):
     """Add -dU0/dx of the stencil density's terms to force (n, 3) [g cm/us^2]; local.
 
     Bond (i, j) pushes j by (G_i + G_j) D_ij - (spring_i + spring_j) d_ij
-    - (q_i + q_j) phi'/(phi r0 r) d_ij, with D_ij = X_j - X_i and d_ij = x_j - x_i, and i
-    by the opposite. The bonds are split over numba's threads by owned particle, each
+    - (q_i + q_j) phi'/(phi r0 r) d_ij - shift_i + shift_j, with D_ij = X_j - X_i and
+    d_ij = x_j - x_i, and i by the opposite. The bonds are split over numba's threads by owned particle, each
     thread with sums of its own (as the pair kernels).
 
     Args:
@@ -412,6 +414,8 @@ def bond_forces(bonds, x, x0, g, q, spring, force, *, level=None, pass_level=0):
         spring: (n,) the central factor of the affine correction's non-affinity fade
             (:func:`hybrid_fx.particles.affine_correction.affine_stencil`); 0 for the max
             form [g/us^2].
+        shift: (n, 3) the affine correction's translation term (0 for the max form)
+            [g cm/us^2].
         force: (n, 3) accumulates the forces [g cm/us^2] (halo rows come out incomplete).
         level: (n,) each particle's step bin, or None (all in bin 0): then only the terms of
             the particles in bin ``pass_level`` push (:func:`.kernels.pair_forces`).
@@ -422,8 +426,8 @@ def bond_forces(bonds, x, x0, g, q, spring, force, *, level=None, pass_level=0):
         level, pass_level = NO_BINS, -1  # every term, no bin to read
     nt = threads_for(start.shape[0] - 1, MIN_PARTICLES_PER_THREAD)
     if nt == 1:
-        _bond_force_rows(0, start.shape[0] - 1, start, other, rest, x, x0, g, q, spring, level,
-                         pass_level, force)
+        _bond_force_rows(0, start.shape[0] - 1, start, other, rest, x, x0, g, q, spring, shift,
+                         level, pass_level, force)
     else:
-        _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, level, pass_level,
-                            force)
+        _bond_force_threads(nt, start, other, rest, x, x0, g, q, spring, shift, level,
+                            pass_level, force)

@@ -53,7 +53,11 @@ class StencilTerms:
         gradient: (n, 3, 3) G_i / a_i before A^-1 [g/cm3].
         spring: (n,) the non-affinity fade's central bond factor per unit a [g/cm5]
             (:func:`hybrid_fx.particles.deformation.bond_forces`; 0 for the max form).
-        nonaffinity: (n,) eta_i of the affine correction (0 for the max form) [-].
+        nonaffinity: (n,) eta_i of the affine correction, its translation left out (0 for
+            the max form) [-].
+        shift: (n, 3) the translation's bond factor per unit a [g/cm4]: every bond of i
+            pushes its far end by -a_i shift_i (0 for the max form;
+            :func:`hybrid_fx.particles.affine_correction.affine_stencil`).
     """
 
     rho_ref: npt.NDArray[np.float64]
@@ -64,6 +68,7 @@ class StencilTerms:
     gradient: npt.NDArray[np.float64]
     spring: npt.NDArray[np.float64]
     nonaffinity: npt.NDArray[np.float64]
+    shift: npt.NDArray[np.float64]
 
     @property
     def count(self) -> int:
@@ -72,11 +77,14 @@ class StencilTerms:
 
     def factors(self, a: npt.NDArray[np.float64]
                 ) -> tuple[npt.NDArray[np.float64], ...]:
-        """(a_ref, q, G (n, 9), spring) for the pair and bond kernels, given a = m P / rho^2."""
+        """(a_ref, q, G (n, 9), spring, shift (n, 3)) for the pair and bond kernels.
+
+        Given a = m P / rho^2 of the owned particles.
+        """
         g = np.empty((a.shape[0], 9))
         _scaled_products(a, self.gradient, self.a_inv, g)
         a_ref = np.where(self.eq4_off, 0.0, a)
-        return a_ref, a * self.weight, g, a * self.spring
+        return a_ref, a * self.weight, g, a * self.spring, a[:, None] * self.shift
 
 
 class StencilDensity:
@@ -91,12 +99,16 @@ class StencilDensity:
             where it is gone [-].
         crush_fade: The compression rho0 / det F where it starts to fade and where it is
             gone [-].
+        sublattice_stiffness: kappa, the density of a stencil's translation against its
+            neighbours per unit of its misfit, in rho0 [-]
+            (:data:`hybrid_fx.particles.affine_correction.SUBLATTICE_STIFFNESS`).
     """
 
     def __init__(self, form: str, a_inv: npt.NDArray[np.float64],
                  usable: npt.NDArray[np.bool_], trace_a: npt.NDArray[np.float64], *,
                  nonaffine_fade: tuple[float, float] = affine_correction.NONAFFINE_FADE,
-                 crush_fade: tuple[float, float] = affine_correction.CRUSH_FADE):
+                 crush_fade: tuple[float, float] = affine_correction.CRUSH_FADE,
+                 sublattice_stiffness: float = affine_correction.SUBLATTICE_STIFFNESS):
         if form not in STENCIL_FORMS:
             raise ValueError(f"form must be one of {STENCIL_FORMS}, got {form!r}")
         self.form = form
@@ -105,6 +117,7 @@ class StencilDensity:
         self.trace_a = trace_a
         self.nonaffine_fade = nonaffine_fade
         self.crush_fade = crush_fade
+        self.sublattice_stiffness = sublattice_stiffness
 
     @classmethod
     def at_rest(cls, form: str, pi: npt.NDArray[np.int32], pj: npt.NDArray[np.int32],
@@ -149,7 +162,7 @@ class StencilDensity:
             active = rho_eff > 0.0
             return StencilTerms(np.where(active, rho_eff, rho_kernel), active, self.a_inv,
                                 active, excess, weighted[:, None, None] * f_inv_t, np.zeros(n),
-                                np.zeros(n))
+                                np.zeros(n), np.zeros((n, 3)))
         # Affine-corrected eq 4 of the owned particles; the halo's own ranks find theirs, and
         # their bond forces arrive through G and q on the halo. One pass writes every entry
         # of every output (F and F^-T are read where active only).
@@ -157,13 +170,15 @@ class StencilDensity:
         count, w = np.empty(n, dtype=np.int64), np.empty(n)
         rho_f, active = np.empty(n), np.empty(n, dtype=np.bool_)
         k, dk_df, resid = np.empty(n), np.empty((n, 3, 3)), np.empty(n)
+        misfit_sum, bond_sum_0 = np.empty((n, 3)), np.empty((n, 3))
         correction, dcorr = np.empty(n), np.empty((n, 3, 3))
-        spring, eta = np.empty(n), np.empty(n)
+        spring, eta, shift = np.empty(n), np.empty(n), np.empty((n, 3))
         affine_correction.affine_stencil(bonds, xl, x0, self.a_inv, self.usable, nhat,
                                          np.ascontiguousarray(rho0_local), self.trace_a,
-                                         *self.nonaffine_fade, *self.crush_fade, b, count, w,
-                                         f, f_inv_t, rho_f, active, k, dk_df, resid,
-                                         correction, dcorr, spring, eta)
+                                         *self.nonaffine_fade, *self.crush_fade,
+                                         self.sublattice_stiffness, b, count, w, f, f_inv_t,
+                                         rho_f, active, k, dk_df, resid, misfit_sum,
+                                         bond_sum_0, correction, dcorr, spring, eta, shift)
         active &= eta < self.nonaffine_fade[1]
         # The particle terms carry compression only: where the correction would take the
         # density below rho0 (a sheared, flowing stencil whose bonds have relaxed while F
@@ -172,6 +187,7 @@ class StencilDensity:
         correction[floor] = rho0[floor] - rho_kernel[floor]
         dcorr[floor] = 0.0
         spring[floor] = 0.0
+        shift[floor] = 0.0
         weight = np.where(floor, 0.0, correction)
         return StencilTerms(rho_kernel + correction, active, self.a_inv, floor, weight,
-                            dcorr, spring, eta)
+                            dcorr, spring, eta, shift)

@@ -55,25 +55,71 @@ def test_the_density_is_rho0_over_det_f_under_every_affine_deformation(name):
     np.testing.assert_array_equal(terms.rho_ref[~use], rho_k[~use])
 
 
-def test_a_sublattice_shift_keeps_the_stiffness_of_eq_4():
+def _shifted(b, x, shift):
+    """x with the centre sublattice moved by ``shift`` (3,) against the corners."""
+    out = x.copy()
+    out[b["kind"] == 1] += shift
+    return out
+
+
+def _translation_density(sd, delta):
+    """kappa rho0 eta_t of a stencil of 8 bonds of |D|^2 = 3 a^2 / 4 shifted by delta."""
+    return sd.sublattice_stiffness * RHO0 * delta**2 / (0.75 * 0.1**2)
+
+
+def test_a_sublattice_shift_raises_the_density_by_eq_4_and_the_translation_term():
     # Given a block under uniaxial compression, When the centre sublattice is shifted against
     # the corners (a non-affine mode that changes no interior F), Then the affine-corrected
-    # density changes exactly as eq 4 does (stiff), where the max form does not change at all
-    # (its zero-energy mode).
+    # density changes as eq 4 does plus kappa rho0 eta_t, eta_t = n |t|^2 / tr A the
+    # stencil's translation, where the max form does not change at all (its zero-energy
+    # mode).
     b = bcc_block(3)
     x = b["x"] * np.array([1.0, 1.0, 0.8])
-    shifted = x.copy()
-    shifted[b["kind"] == 1] += np.array([0.0, 0.0, 0.004])
+    shifted = _shifted(b, x, np.array([0.0, 0.0, 0.004]))
     pairs, sd = stencil(b)
     (t0, k0), (t1, k1) = density(b, x, pairs, sd), density(b, shifted, pairs, sd)
     use = sd.usable
     change = t1.rho_ref - t0.rho_ref
-    np.testing.assert_allclose(change[use], (k1 - k0)[use], rtol=1e-9, atol=1e-12)
-    # a 0.004 cm shift of 0.1 cm cells raises every interior density by 9.2e-4 rho0
-    assert np.all(change[use] > 5e-4 * RHO0)
+    # a 0.004 cm shift of 0.1 cm cells: eq 4 +9.2e-4 rho0, the translation 8.5e-3 rho0
+    np.testing.assert_allclose(change[use], (k1 - k0)[use] + _translation_density(sd, 0.004),
+                               rtol=1e-9)
+    assert np.all((k1 - k0)[use] > 5e-4 * RHO0)
+    np.testing.assert_allclose(t1.nonaffinity[use], 0.0, atol=1e-15)  # no fade: F sees it all
     _, sd_max = stencil(b, "deformation_gradient")
     m0, m1 = density(b, x, pairs, sd_max)[0], density(b, shifted, pairs, sd_max)[0]
     np.testing.assert_allclose(m1.rho_ref[m0.active], m0.rho_ref[m0.active], rtol=1e-12)
+
+
+@pytest.mark.parametrize("stretch", [0.6, 0.5, 0.35])
+def test_a_strongly_compressed_lattice_resists_the_sublattice_shift(stretch):
+    # Given a block compressed along z to 0.6-0.35 of its height (the shocked lattice of a
+    # 10-70 km/s impact), When the centre sublattice is shifted along z by 0.02 to 0.2 of a
+    # cell, Then eq 4 alone reads less (its bonds lie nearly across the shift: the lattice
+    # would buckle into it) and the corrected density reads more, rising with the shift, and
+    # is not faded (a shift is not a broken stencil).
+    b = bcc_block(3)
+    pairs, sd = stencil(b)
+    use = sd.usable
+    x = b["x"] * np.array([1.0, 1.0, stretch])
+    t0, k0 = density(b, x, pairs, sd)
+    last = 0.0
+    for frac in (0.02, 0.06, 0.1, 0.2):
+        t1, k1 = density(b, _shifted(b, x, np.array([0.0, 0.0, frac * 0.1])), pairs, sd)
+        assert np.all(k1[use] < k0[use])
+        rise = t1.rho_ref[use] - t0.rho_ref[use]
+        assert np.all(rise > last)
+        last = rise.min()
+        assert np.array_equal(t1.active, t0.active)
+
+
+def _irregular_block(cells, seed, jitter):
+    """A BCC block whose reference positions are jittered (sum_j D_ij != 0 inside)."""
+    rng = np.random.default_rng(seed)
+    b = bcc_block(cells)
+    b["x"] = b["x"] + rng.normal(0, jitter, b["x"].shape)
+    for c in np.flatnonzero(b["kind"] == 1):
+        b["ref_rest"][c] = np.linalg.norm(b["x"][b["ref_keys"][c]] - b["x"][c], axis=1)
+    return b, rng
 
 
 def _energy_and_forces(b, x, coef, pairs, sd):
@@ -81,10 +127,10 @@ def _energy_and_forces(b, x, coef, pairs, sd):
     n = len(x)
     x = np.ascontiguousarray(x)
     terms, _ = density(b, x, pairs, sd)
-    a_ref, q, g, spring = terms.factors(coef)
+    a_ref, q, g, spring, shift = terms.factors(coef)
     force = np.zeros((n, 3))
     deformation.bond_forces(bonds(pairs, n), x, b["x"], np.ascontiguousarray(g), q, spring,
-                            force)
+                            shift, force)
     zeros = [np.zeros(n) for _ in range(4)]
     kernels.pair_forces(*pairs, x, np.zeros((n, 3)), b["rho0"], b["h"], b["nhat"], 0.0, coef,
                         a_ref, np.ones(n), np.ones(n), np.ones(n), np.ones(n), 0.0, 0.0, 0.0,
@@ -118,6 +164,27 @@ def test_forces_are_the_gradient_of_the_corrected_density_with_stretched_bonds()
     assert faded.any(), "no particle in the fade range"
     _assert_exact_forces(b, x, coef, pairs, sd, [corner, *np.flatnonzero(faded)[:3],
                                                  *np.flatnonzero(b["kind"] == 1)[:3]])
+
+
+def test_forces_are_exact_with_the_translation_on_an_irregular_reference():
+    # Given a block whose reference lattice is jittered by 2% of a cell (sum_j D_ij != 0, as
+    # in a sphere's distorted cells), compressed 40% along z with its centre sublattice
+    # shifted by 5% of a cell and jittered, Then the forces are the gradient of
+    # U = sum c_i rho_i (the translation's bond term and its G-form term through F included),
+    # and the translation raises the density where the stencils are active.
+    b, rng = _irregular_block(3, seed=7, jitter=0.002)
+    pairs, sd = stencil(b)
+    assert sd.usable.any()
+    x = _shifted(b, b["x"] * np.array([1.0, 1.0, 0.6]), np.array([0.001, -0.002, 0.005]))
+    x = x + rng.normal(0, 3e-4, x.shape)
+    terms = density(b, x, pairs, sd)[0]
+    assert terms.count > 0 and np.abs(terms.shift[terms.active]).min() > 0
+    off = StencilDensity(sd.form, sd.a_inv, sd.usable, sd.trace_a, sublattice_stiffness=0.0)
+    plain = density(b, x, pairs, off)[0]
+    assert np.all(terms.rho_ref[terms.active] > plain.rho_ref[terms.active])
+    _assert_exact_forces(b, x, rng.uniform(0.5, 1.5, len(x)), pairs, sd,
+                         [*np.flatnonzero(terms.active)[:4],
+                          *np.flatnonzero(b["kind"] == 0)[20:22]])
 
 
 def test_the_forces_are_equal_and_opposite_and_torque_free():
@@ -204,11 +271,11 @@ def test_bond_passes_do_not_depend_on_the_thread_count():
         numba.set_num_threads(threads)
     for p, q in zip(runs[0], runs[-1], strict=True):
         np.testing.assert_array_equal(q, p)
-    _, q, g, spring = terms.factors(coef)
-    assert np.abs(g).sum() > 0 and np.abs(spring).sum() > 0
+    _, q, g, spring, shift = terms.factors(coef)
+    assert np.abs(g).sum() > 0 and np.abs(spring).sum() > 0 and np.abs(shift).sum() > 0
     one, three = one_and_three_threads(
         deformation._bond_force_rows, deformation._bond_force_threads, n,
-        (*bonds(pairs, n), x, b["x"], np.ascontiguousarray(g), q, spring,
+        (*bonds(pairs, n), x, b["x"], np.ascontiguousarray(g), q, spring, shift,
          np.zeros(n, dtype=np.int64), 0),
         lambda: (np.zeros((n, 3)),))
     assert np.abs(one[0]).sum() > 0

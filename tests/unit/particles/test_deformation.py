@@ -122,7 +122,7 @@ def _energy_and_forces(b, x, coef, pairs):
     g = ((coef * weighted)[:, None, None] * (f_inv_t @ a_inv)).reshape(n, 9)
     force = np.zeros((n, 3))
     deformation.bond_forces(bonds(pairs[0], n), np.ascontiguousarray(x), b["x"], g,
-                            coef * excess, np.zeros(n), force)
+                            coef * excess, np.zeros(n), np.zeros((n, 3)), force)
     a_ref = np.where(rho_f > 0, 0.0, coef)
     zeros = [np.zeros(n) for _ in range(4)]
     kernels.pair_forces(*pairs[0], np.ascontiguousarray(x), np.zeros((n, 3)), b["rho0"], b["h"],
