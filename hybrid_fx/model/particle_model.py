@@ -302,7 +302,8 @@ class ParticleModel:
         return EvaluationInputs(
             x=x, v=v, travel=nb.travel_step, xl=xl, vl=vl, mass_l=mass_l, rho0_l=rho0_l,
             h_l=h_l, nhat_l=nhat_l, cv_l=cv_l, a_l=a_l, a_ref_l=a_ref_l, c_l=c_l, th_l=th_l,
-            g_l=g_l, q_l=q_l, spring_l=spring_l, shift_l=shift_l, rho=rho_o, c=c, theta=theta, pressure=p,
+            g_l=g_l, q_l=q_l, spring_l=spring_l, shift_l=shift_l, rho=rho_o, c=c, theta=theta,
+            pressure=p,
             stencil_active=None if dens.stencil is None else dens.stencil.active,
             rebuilds=nb.rebuilds), list(extra_l)
 

@@ -400,8 +400,8 @@ def bond_forces(bonds, x, x0, g, q, spring, shift, force, *, level=None, pass_le
 
     Bond (i, j) pushes j by (G_i + G_j) D_ij - (spring_i + spring_j) d_ij
     - (q_i + q_j) phi'/(phi r0 r) d_ij - shift_i + shift_j, with D_ij = X_j - X_i and
-    d_ij = x_j - x_i, and i by the opposite. The bonds are split over numba's threads by owned particle, each
-    thread with sums of its own (as the pair kernels).
+    d_ij = x_j - x_i, and i by the opposite. The bonds are split over numba's threads by
+    owned particle, each thread with sums of its own (as the pair kernels).
 
     Args:
         bonds: The owned particles' reference bonds (:class:`Bonds`).
