@@ -103,12 +103,12 @@ class Numerics:
         contact_stiffening: gamma of the stiffened eq 5 kernel, g(q) = (1 - q)
             + gamma (1/q - 1)^2 / 2 at q = r / 2h [-] (0, the default: eq 5 as printed;
             :func:`hybrid_fx.particles.kernels.contact_shape`, docs/method.md).
-        contact_surface: Where bodies meet, one of :data:`CONTACT_SURFACES`: "particles"
-            (the default: eq 5 between every pair of particles of two bodies, so contact
-            starts 2 h apart, 0.87 of a cell before the cells touch) or "cell_faces"
-            (boundary corners of two bodies whose cells number at most eight together take
-            no eq 5 term and may meet as one corner, as the cells' faces do;
-            :mod:`hybrid_fx.particles.cell_faces`, docs/method.md).
+        contact_surface: Where bodies meet, one of :data:`CONTACT_SURFACES`: "cell_faces"
+            (the default since 2026-12-25: boundary corners of two bodies whose cells number
+            at most eight together take no eq 5 term and may meet as one corner, as the
+            cells' faces do; :mod:`hybrid_fx.particles.cell_faces`, docs/method.md) or
+            "particles" (eq 5 between every pair of particles of two bodies, so contact
+            starts 2 h apart, 0.87 of a cell before the cells touch, and the faces creep).
         max_steps: Upper bound on steps; the run stops with an error when reached.
         energy_alarm: Relative drift of the total energy at which the run stops as diverged
             (checked every 100 steps; 0 turns the check off) [-].
@@ -134,7 +134,7 @@ class Numerics:
     viscosity_quadratic: float = 1.0
     conduction: float = 0.1
     contact_stiffening: float = 0.0
-    contact_surface: str = "particles"
+    contact_surface: str = "cell_faces"
     max_steps: int = 1_000_000
     energy_alarm: float = 0.25
     density: str = "affine_corrected"

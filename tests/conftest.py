@@ -35,7 +35,12 @@ def shared_tmp(comm):
 
 
 def plate_scene(**numerics):
-    """Two aluminium blocks, one moving onto the other at 500 m/s: a closed system."""
+    """Two aluminium blocks, one moving onto the other at 500 m/s: a closed system.
+
+    The faces start 0.0334 cm apart, so that they meet (the default contact, the cells'
+    faces) when eq 5 between every pair of particles, 2 h = 0.0866 cm reach, used to start
+    with the 0.12 cm gap these tests' windows were set for.
+    """
     return {
         "scene": {"end_time": 1.0, "name": "blocks"},
         "resolution": {"cell_size": 0.1},
@@ -44,7 +49,7 @@ def plate_scene(**numerics):
             {"type": "plate", "name": "target", "material": "aluminium", "thickness": 0.4,
              "size": [0.6, 0.6], "center": [0, 0, 0]},
             {"type": "plate", "name": "flyer", "material": "aluminium", "thickness": 0.4,
-             "size": [0.6, 0.6], "center": [0, 0, 0.52],
+             "size": [0.6, 0.6], "center": [0, 0, 0.4334],
              "velocity": {"speed": "500 m/s", "direction": [0, 0, -1]}},
         ],
     }

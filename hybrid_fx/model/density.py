@@ -51,7 +51,7 @@ class ParticleDensity:
     """
 
     def __init__(self, form: str, *, contact_stiffening: float = 0.0,
-                 contact_surface: str = "particles"):
+                 contact_surface: str = "cell_faces"):
         if form not in DENSITY_MODELS:
             raise ValueError(f"density must be one of {DENSITY_MODELS}, got {form!r}")
         if not contact_stiffening >= 0.0:

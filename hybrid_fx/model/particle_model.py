@@ -69,7 +69,7 @@ class ParticleModel:
     def __init__(self, comm: MPI.Comm, particles: ParticleSet, materials: list[Material], *,
                  dissipation: Dissipation, strength: bool = True, density: str = "affine_corrected",
                  viscosity_update: str = "rates", contact_stiffening: float = 0.0,
-                 contact_surface: str = "particles"):
+                 contact_surface: str = "cell_faces"):
         if viscosity_update not in VISCOSITY_UPDATES:
             raise ValueError(f"viscosity_update must be one of {VISCOSITY_UPDATES}, "
                              f"got {viscosity_update!r}")

@@ -58,12 +58,13 @@ GAP_CELLS = 1.5
 
 def scene_dict(speed: float, cell_size: float, width: float = WIDTH,
                cfl: float | None = None, density: str | None = None,
-               viscosity_linear: float | None = None, contact_surface: str | None = None
-               ) -> dict:
+               viscosity_linear: float | None = None, contact_surface: str | None = None,
+               target: float = TARGET) -> dict:
     """The scene: target (body 0) below z = 0, flyer above the gap, moving along -z.
 
     ``cfl``, ``density``, ``viscosity_linear`` and ``contact_surface`` replace those
-    numerics fields (None: the scene defaults).
+    numerics fields (None: the scene defaults). ``target`` is the target's thickness [cm];
+    the flyer is half as thick.
     """
     gap = GAP_CELLS * cell_size
     given = {"cfl": cfl, "density": density, "viscosity_linear": viscosity_linear,
@@ -73,10 +74,11 @@ def scene_dict(speed: float, cell_size: float, width: float = WIDTH,
         "scene": {"name": "planar_impact", "end_time": 1.0},
         "resolution": {"cell_size": cell_size},
         "bodies": [
-            {"type": "plate", "name": "target", "material": "aluminium", "thickness": TARGET,
-             "size": [width, width], "center": [0, 0, -TARGET / 2]},
-            {"type": "plate", "name": "flyer", "material": "aluminium", "thickness": FLYER,
-             "size": [width, width], "center": [0, 0, gap + FLYER / 2],
+            {"type": "plate", "name": "target", "material": "aluminium", "thickness": target,
+             "size": [width, width], "center": [0, 0, -target / 2]},
+            {"type": "plate", "name": "flyer", "material": "aluminium",
+             "thickness": target * FLYER / TARGET, "size": [width, width],
+             "center": [0, 0, gap + target * FLYER / TARGET / 2],
              "velocity": {"speed": speed, "direction": [0, 0, -1]}},
         ],
         "numerics": numerics,
@@ -120,25 +122,27 @@ def _front(col: dict[str, np.ndarray], threshold: float) -> float:
 def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = WIDTH,
             cfl: float | None = None, density: str | None = None,
             viscosity_linear: float | None = None, contact_surface: str | None = None,
-            comm=MPI.COMM_WORLD) -> dict:
+            target_cm: float = TARGET, comm=MPI.COMM_WORLD) -> dict:
     """Run the impact at ``speed_km_s`` and return simulated and Rankine-Hugoniot states.
 
     Collective on ``comm``; every rank returns the same dict. Velocities in the dict are
     cm/us, pressures Mbar, densities g/cm3, times s (wall) and us (simulated). ``cfl``
     replaces the default Courant number, ``density`` the reference-density model,
     ``viscosity_linear`` the linear viscosity's c_l [-] and ``contact_surface`` where the
-    plates meet (None: the scene defaults).
+    plates meet (None: the scene defaults). ``target_cm`` is the target's thickness (the
+    flyer half of it): at 20 km/s the 0.6 cm target leaves only the first, wall-heated
+    layers behind the front when the shock is half way.
     """
     wall0 = time.perf_counter()
     v = speed_km_s / 10.0  # cm/us
     doc = scene_dict(v, cell_size_cm, width_cm, cfl, density, viscosity_linear,
-                     contact_surface)
+                     contact_surface, target_cm)
     sim = set_up(comm, parse_scene(doc))
     n_particles = comm.allreduce(sim.model.size_local, op=MPI.SUM)
     up_est = v / 2
     us_est = ALUMINIUM.bulk_sound_speed + ALUMINIUM.hugoniot_slope * up_est
     t_contact = GAP_CELLS * cell_size_cm / v
-    t_a, t_b = t_contact + 0.25 * TARGET / us_est, t_contact + 0.5 * TARGET / us_est
+    t_a, t_b = t_contact + 0.25 * target_cm / us_est, t_contact + 0.5 * target_cm / us_est
 
     # The energy alarm of a run: a blow-up at the plate edges must not pass as a measurement.
     watch = energy_watch(sim)
@@ -181,6 +185,7 @@ def measure(*, speed_km_s: float, cell_size_cm: float = 0.05, width_cm: float = 
            "temperature": rh.temperature}
     rel_error = {k: sim_state[k] / ref[k] - 1.0 for k in ref}
     rel_error["contact_temperature"] = sim_state["contact_temperature"] / rh.temperature - 1.0
+    rel_error["jump"] = sim_state["momentum_flux_pressure"] / sim_state["pressure"] - 1.0
     return {
         "speed_km_s": speed_km_s, "cell_size_cm": cell_size_cm, "ranks": comm.size,
         "cfl": sim.integrator.cfl,

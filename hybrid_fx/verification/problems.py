@@ -60,24 +60,29 @@ def _watch(sim, start_total: float | None = None):
 
 
 def planar_impact(comm: MPI.Comm, cell_size: float, *, speed_km_s: float,
-                  width: float = 1.6, cfl: float | None = None, density: str | None = None,
-                  contact_surface: str | None = None) -> dict[str, Any]:
-    """Shock speed, pressure, density (particle and lattice) and temperature errors.
+                  width: float = 1.6, target: float = 0.6, cfl: float | None = None,
+                  density: str | None = None, contact_surface: str | None = None
+                  ) -> dict[str, Any]:
+    """Shock and particle speed, pressure, density (particle and lattice), temperature errors.
 
     "temperature" is the shocked state's below the two contact layers, "contact_temperature"
-    the median of those two layers, each against the Rankine-Hugoniot temperature.
+    the median of those two layers, each against the Rankine-Hugoniot temperature; "jump"
+    is the jump condition rho0 Us up against the particles' pressure. ``width`` and
+    ``target`` are the plates' width and the target's thickness [cm].
     """
     from hybrid_fx.verification.planar import measure
 
     r = measure(speed_km_s=speed_km_s, cell_size_cm=cell_size, width_cm=width, cfl=cfl,
-                density=density, contact_surface=contact_surface, comm=comm)
+                density=density, contact_surface=contact_surface, target_cm=target, comm=comm)
     s, ref = r["simulated"], r["rankine_hugoniot"]
     errors = {"shock_speed": r["rel_error"]["shock_speed"],
+              "particle_velocity": r["rel_error"]["particle_velocity"],
               "pressure": r["rel_error"]["pressure"],
               "density": r["rel_error"]["density"],
               "lattice_density": s["lattice_density"] / ref["density"] - 1.0,
               "temperature": r["rel_error"]["temperature"],
-              "contact_temperature": r["rel_error"]["contact_temperature"]}
+              "contact_temperature": r["rel_error"]["contact_temperature"],
+              "jump": r["rel_error"]["jump"]}
     return _result(cell_size, r["particles"], r["wall_s"], errors, steps=r["steps"])
 
 

@@ -90,6 +90,11 @@ def full_set() -> list[Study]:
     return [
         *(Study(f"planar_{v:g}kms", f"Planar impact, {v:g} km/s", problems.planar_impact,
                 planar, {"speed_km_s": v}, ALL_DENSITIES) for v in (2.0, 5.0, 10.0)),
+        # 20 km/s on a 1.2 cm target, 2 cm wide: on the 0.6 cm target the plateau between
+        # the front and the contact is the wall-heated first layers alone; the edges' release
+        # reaches the 1.6 cm plates' column at about the measuring time.
+        Study("planar_20kms", "Planar impact, 20 km/s (1.2 cm target)", problems.planar_impact,
+              planar, {"speed_km_s": 20.0, "target": 1.2, "width": 2.0}),
         Study("elastic_uniaxial", "Elastic wave, uniaxial strain", problems.elastic_wave,
               elastic, {"geometry": "uniaxial"}, ALL_DENSITIES),
         Study("elastic_bar", "Elastic wave, slender bar", problems.elastic_wave,

@@ -16,9 +16,11 @@ from hybrid_fx.verification.planar import measure
 @pytest.fixture(scope="module")
 def result():
     # The eq 4 kernel's own uniaxial error is what this file pins down (the default density
-    # model replaces it; tests/regression/test_verify_quick.py checks that one).
+    # model replaces it; tests/regression/test_verify_quick.py checks that one), with the
+    # contact it was measured with, eq 5 between every pair (the default contact is the
+    # cells' faces: tests/regression/test_bodies_meeting_at_cell_faces.py).
     return measure(speed_km_s=2.0, cell_size_cm=0.04, width_cm=1.6, density="kernel",
-                   comm=MPI.COMM_WORLD)
+                   contact_surface="particles", comm=MPI.COMM_WORLD)
 
 
 def test_enough_shocked_particles(result):

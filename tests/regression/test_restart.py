@@ -22,6 +22,7 @@ from tests.conftest import plate_scene
 def scene(scheme="kdk", viscosity_update="rates", **changes):
     doc = plate_scene(scheme=scheme, viscosity_update=viscosity_update)
     doc["bodies"][1]["velocity"]["speed"] = "2 km/s"
+    doc["bodies"][1]["center"] = [0, 0, 0.41]  # faces 0.1 cell apart: failures by step 40
     doc["output"] = {"interval": 0.05}
     doc["resolution"].update(changes)
     return parse_scene(doc)
@@ -50,7 +51,7 @@ def legs(tmp_path_factory, request):
     whole, parts = folder(tmp_path_factory, "whole"), folder(tmp_path_factory, "parts")
     sc = scene(*request.param)
     run(comm, sc, whole, progress=False, max_steps=60)
-    first = run(comm, sc, parts, progress=False, max_steps=40)  # failures from step 31
+    first = run(comm, sc, parts, progress=False, max_steps=40)  # failures before step 40
     second = run(comm, sc, parts, restart=True, progress=False, max_steps=60)
     return whole, parts, first, second, request.param
 

@@ -167,9 +167,9 @@ def test_load_scene_contact_surface_override(tmp_path):
         '[scene]\nend_time = "1 us"\n[resolution]\ncells_through_thinnest = 2\n'
         '[[bodies]]\ntype = "plate"\nmaterial = "aluminium"\nthickness = "1 mm"\n'
         'size = ["1 cm", "1 cm"]\ncenter = [0, 0, 0]\n')
-    assert load_scene(path).numerics.contact_surface == "particles"
-    assert load_scene(path, contact_surface="cell_faces").numerics.contact_surface == \
-        "cell_faces"
+    assert load_scene(path).numerics.contact_surface == "cell_faces"
+    assert load_scene(path, contact_surface="particles").numerics.contact_surface == \
+        "particles"
     with pytest.raises(SceneError) as err:
         load_scene(path, contact_surface="glue")
     assert err.value.field == "numerics.contact_surface" and err.value.file == str(path)

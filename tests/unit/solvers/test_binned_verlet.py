@@ -33,9 +33,13 @@ def test_a_kick_weights_bin_k_by_two_to_the_k_and_skips_empty_bins():
 
 
 def blocks(**numerics):
-    """The conftest blocks, the flyer starting just outside contact, to 0.4 us."""
+    """The conftest blocks, the flyer starting just outside contact, to 0.4 us.
+
+    The faces 0.0134 cm apart: as far from meeting (the cells' faces) as 0.10 cm was when
+    eq 5 acted between every pair (2 h = 0.0866 cm).
+    """
     scene = plate_scene(**numerics)
-    scene["bodies"][1]["center"] = [0, 0, 0.50]
+    scene["bodies"][1]["center"] = [0, 0, 0.4134]
     return set_up(MPI.COMM_WORLD, parse_scene(scene))
 
 
