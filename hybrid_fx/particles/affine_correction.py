@@ -19,6 +19,10 @@ stretch fade of :mod:`.deformation`. Why each part:
 * ``max(rho_F, rho0)``: the particle terms carry compression only, as eq 4 does (tension is
   the pyramids'), so an affine stretch gives rho0, not less.
 * No max between two densities, so nothing flips with round-off.
+* The stencil's translation t_i (its bonds' mean misfit: the sublattice shift) is left out
+  of the non-affinity fade and adds kappa rho0 eta_t, eta_t = n |t_i|^2 / tr A
+  (:data:`SUBLATTICE_STIFFNESS`, :func:`_correction`): under strong compression eq 4
+  alone softens against that shift.
 
 Faces, edges, corners and inverted or broken stencils keep eq 4 alone.
 
