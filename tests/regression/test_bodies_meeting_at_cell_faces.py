@@ -39,9 +39,10 @@ def test_the_contact_layers_are_not_heated_by_creeping_faces(planar):
 @pytest.mark.parametrize("speed, fails", [(0.96 * THRESHOLD_M_S, False),
                                           (1.15 * THRESHOLD_M_S, True)])
 def test_a_free_flyer_spalls_within_15_percent_of_the_analytic_threshold(speed, fails):
-    # Measured: no element fails at 155 (the first case), 160, 167 and 175 m/s; 6 at 180, 50
-    # at 185 and 66 at 185.8 (the second case), all by tension: the threshold lies at +8%
-    # to +11%. The column's peak tension reads 9-10% under the analytic below it. With eq 5
+    # Measured (2026-12-25, with the affine correction's translation term): no element fails
+    # at 155 (the first case), 170, 175 and 180 m/s; 8 at 183 and 51 at 185.8 (the second
+    # case), all by tension: the threshold lies at +11.4% to +13.2% (+8% to +11% before the
+    # term). The column's peak tension reads 10-12% under the analytic below it. With eq 5
     # between every pair the flyer's pulse is a long soft ramp: at 200 m/s its tension read
     # 0.49 GPa of 1.49 and nothing failed.
     r = spall(MPI.COMM_WORLD, 0.05, speed_m_s=speed, free_flyer=True,
