@@ -1,13 +1,14 @@
 """Symmetric planar plate impact: the simulated Hugoniot of aluminium against the EOS's own.
 
 Setup. A thin aluminium flyer (0.3 cm) moves along -z at speed V onto a thicker aluminium
-target (0.6 cm) at rest, both 2.4 cm x 2.4 cm wide, with a gap of 1.5 cells between them (the
-model refuses bodies that start within the contact kernel's reach). Default numerics, particle
-terms only (no strength). Because the impact is symmetric, the contact face moves at V/2 and
-the target's shocked material has particle velocity up = V/2.
+target (0.6 cm; ``target_cm`` sets it, the flyer half of it) at rest, both 2.4 cm x 2.4 cm
+wide, with a gap of 1.5 cells between them (beyond eq 5's reach, which the contact of every
+pair of particles needs; with the default cells' faces the bodies meet at t = gap / V).
+Default numerics, particle terms only (no strength). Because the impact is symmetric, the
+contact face moves at V/2 and the target's shocked material has particle velocity up = V/2.
 
 Run time. The run stops when the target's shock should have crossed half the target, from
-the linear fit Us = c0 + s up (t = gap/V + 0.3 cm / Us). The centre column (|x|, |y| < 0.3 cm)
+the linear fit Us = c0 + s up (t = gap/V + target / (2 Us)). The centre column (|x|, |y| < 0.3 cm)
 is then still in uniaxial strain: lateral release from the plate edges, at about the sound
 speed (~1 cm/us), needs (1.2 - 0.3) cm / (1 cm/us) ~ 0.9 us to reach it. The flyer's
 rear release reaches the contact face only after the flyer shock and its release have crossed
@@ -67,6 +68,7 @@ def scene_dict(speed: float, cell_size: float, width: float = WIDTH,
     the flyer is half as thick.
     """
     gap = GAP_CELLS * cell_size
+    flyer = target * FLYER / TARGET
     given = {"cfl": cfl, "density": density, "viscosity_linear": viscosity_linear,
              "contact_surface": contact_surface}
     numerics = {k: v for k, v in given.items() if v is not None}
@@ -77,8 +79,7 @@ def scene_dict(speed: float, cell_size: float, width: float = WIDTH,
             {"type": "plate", "name": "target", "material": "aluminium", "thickness": target,
              "size": [width, width], "center": [0, 0, -target / 2]},
             {"type": "plate", "name": "flyer", "material": "aluminium",
-             "thickness": target * FLYER / TARGET, "size": [width, width],
-             "center": [0, 0, gap + target * FLYER / TARGET / 2],
+             "thickness": flyer, "size": [width, width], "center": [0, 0, gap + flyer / 2],
              "velocity": {"speed": speed, "direction": [0, 0, -1]}},
         ],
         "numerics": numerics,
