@@ -39,7 +39,9 @@ def needed_for(target: float, cell_size: npt.ArrayLike, error: npt.ArrayLike,
     Both |error| ~ h^p and cost ~ h^q are fitted on the samples; the answer is read off the
     fits (an extrapolation when ``target`` is below every sample: say so when reporting).
     Returns (nan, nan) when the error does not fall with h (p <= 0) or cannot be fitted; if
-    every sample already meets ``target``, the coarsest sample is returned as it is.
+    every sample already meets ``target``, the coarsest sample is returned as it is. An error
+    that barely falls (p near 0) can put the answer beyond floating point: the cell size
+    then reads 0 and the cost inf, rather than overflowing.
     """
     h, e, c = (np.asarray(a, float) for a in (cell_size, error, cost))
     if np.all(np.abs(e) <= target):
@@ -49,8 +51,9 @@ def needed_for(target: float, cell_size: npt.ArrayLike, error: npt.ArrayLike,
     q, cc = power_fit(h, c)
     if not (p > 0) or math.isnan(q):
         return math.nan, math.nan
-    h_t = (target / ce) ** (1.0 / p)
-    return float(h_t), float(cc * h_t**q)
+    log_h = math.log(target / ce) / p  # in logs: h_t**q overflows for p near 0
+    log_cost = math.log(cc) + q * log_h
+    return math.exp(max(log_h, -745.0)), math.exp(log_cost) if log_cost < 709.0 else math.inf
 
 
 #: Roache's safety factor of the grid-convergence index for a three-resolution study: the

@@ -39,6 +39,14 @@ def test_an_error_that_does_not_fall_gives_no_answer():
     assert all(math.isnan(v) for v in needed_for(0.01, H, growing, H**-3))
 
 
+def test_an_error_that_barely_falls_gives_an_unaffordable_answer_not_an_overflow():
+    # Measured in the full report (2026-12-25): an error fitted at order ~0.001 put the
+    # needed h below 1e-300 cm, whose cost h**-4 overflowed a float and stopped the report.
+    barely = 0.02 * H**0.001
+    h1, w1 = needed_for(0.01, H, barely, 2.0 * H**-4.0)
+    assert 0.0 <= h1 < 1e-20 and w1 == math.inf
+
+
 @pytest.mark.parametrize("p", [0.5, 1.0, 2.0, 3.0])
 @pytest.mark.parametrize("h", [[1.0, 0.5, 0.25], [1.0, 0.7, 0.45, 0.3], [0.66, 0.6, 0.3]])
 def test_richardson_recovers_order_and_limit_of_a_power_law(p, h):
