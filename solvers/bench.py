@@ -110,7 +110,7 @@ def worker(*, particles: int, steps: int, strength: bool = True) -> int:
     num = Numerics()
     model = ParticleModel(comm, ps, [ALUMINIUM], strength=strength, density=num.density,
                           dissipation=Dissipation(num.viscosity_linear, num.viscosity_quadratic,
-                                                  num.conduction),
+                                                  num.conduction, num.viscosity_linear_contact),
                           viscosity_update=num.viscosity_update)
     y0 = model.initial_state(np.zeros((ps.size_local, 3)))
     y0[:, :3] *= COMPRESSION

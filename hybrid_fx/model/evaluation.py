@@ -15,11 +15,24 @@ import numpy.typing as npt
 
 @dataclass(frozen=True)
 class Dissipation:
-    """Dimensionless coefficients of the numerical viscosity (eq 27) and conduction (eq 30)."""
+    """Dimensionless coefficients of the numerical viscosity (eq 27) and conduction (eq 30).
+
+    Attributes:
+        linear: c_l of the bodies' own (reference) pairs [-].
+        quadratic: c_q [-].
+        conduction: c_k [-].
+        linear_contact: c_l of eq 5's contact pairs [-] (None: ``linear``).
+    """
 
     linear: float
     quadratic: float
     conduction: float
+    linear_contact: float | None = None
+
+    @property
+    def contact_linear(self) -> float:
+        """c_l of eq 5's pairs [-]."""
+        return self.linear if self.linear_contact is None else self.linear_contact
 
 
 @dataclass

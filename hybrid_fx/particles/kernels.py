@@ -15,7 +15,8 @@ Forces are the exact gradient of U0 = sum_i m_i u_i(rho_i, s_i): with A_i = m_i 
 each pair contributes dU0/dr = A_i drho_i/dr + A_j drho_j/dr along the line of centres.
 
 Viscosity (eq 27) acts on approaching interacting pairs, f_i = -(C0 + C1 |v_ij|) v_ij with
-C0 = c_l m c / h and C1 = c_q m / h (pair means); its dissipation (C0 + C1|v_ij|) |v_ij|^2 >= 0
+C0 = c_l m c / h and C1 = c_q m / h (pair means; eq 5's pairs, where bodies meet, have a
+c_l of their own); its dissipation (C0 + C1|v_ij|) |v_ij|^2 >= 0
 is shared by mass, m_i / (m_i + m_j) to i, so that both particles warm alike per gram (in
 place of eq 29's f_i . v_i; DESIGN.md section 5 says half to each, which overheated light
 surface corners, docs/method.md).
@@ -149,9 +150,9 @@ def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, stiffening, rho, rh
 
 @numba.njit(cache=True, error_model="numpy")
 def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                  c, theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force,
-                  level, pass_level, force, dissipation, heat, closing, damping, visc_coef,
-                  touching):
+                  c, theta, cv, visc_linear, contact_linear, visc_quadratic, conduction, reach,
+                  visc_force, level, pass_level, force, dissipation, heat, closing, damping,
+                  visc_coef, touching):
     """:func:`pair_forces` over the pairs [lo, hi); local."""
     for p in range(lo, hi):
         i, j = pi[p], pj[p]
@@ -225,7 +226,9 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
             mbar = 2.0 * mass[i] * mass[j] / (mass[i] + mass[j])
             hbar = 0.5 * (h[i] + h[j])
             cbar = 0.5 * (c[i] + c[j])
-            coef = mbar / hbar * (visc_linear * cbar + visc_quadratic * speed)
+            # eq 5's pairs (bodies meeting) keep a stiffer linear damping than the bonds.
+            linear = contact_linear if r0[p] == 0.0 else visc_linear
+            coef = mbar / hbar * (linear * cbar + visc_quadratic * speed)
             visc_coef[p] = coef
             damping[i] += coef / mass[i]
             damping[j] += coef / mass[j]
@@ -249,7 +252,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
 def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
                 visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
                 closing, damping, visc_coef, touching, *, viscous_force=True,
-                stiffening=0.0, level=None, pass_level=0):
+                stiffening=0.0, level=None, pass_level=0, contact_linear=None):
     """Conservative, viscous and conduction terms of every pair; local.
 
     Args (arrays of owned + halo particles unless noted):
@@ -262,7 +265,8 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
         a_ref: The same for the eq 4 reference terms: a, or 0 where the deformation-gradient
             density replaces eq 4 (:mod:`hybrid_fx.particles.deformation`).
         mass, c, theta, cv: Mass [g], sound speed [cm/us], temperature [kK], c_v.
-        visc_linear, visc_quadratic, conduction: Dimensionless coefficients.
+        visc_linear, visc_quadratic, conduction: Dimensionless coefficients (``visc_linear``
+            the linear viscosity's of every pair but eq 5's).
         reach: (n,) each particle's interaction reach [cm]; a pair closer than the larger
             of its two counts for ``closing``: within it every pair is listed whenever the
             lists were built.
@@ -290,28 +294,33 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
             conduction and ``damping`` where the finer of its two particles is; the
             other pairs are skipped and their ``visc_coef`` left as it was.
         pass_level: The bin whose terms this call takes.
+        contact_linear: The linear viscosity's coefficient of eq 5's pairs (r0 == 0, where
+            bodies and debris meet) [-]; None: ``visc_linear``.
     """
     vf = 1.0 if viscous_force else 0.0
     m = pi.shape[0]
+    if contact_linear is None:
+        contact_linear = visc_linear
     if level is None:
         level, pass_level = NO_BINS, -1  # every term, no bin to read
     nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
         _forces_range(0, m, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                      c, theta, cv, visc_linear, visc_quadratic, conduction, reach, vf, level,
-                      pass_level, force, dissipation, heat, closing, damping, visc_coef,
-                      touching)
+                      c, theta, cv, visc_linear, contact_linear, visc_quadratic, conduction,
+                      reach, vf, level, pass_level, force, dissipation, heat, closing, damping,
+                      visc_coef, touching)
     else:
         _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                        c, theta, cv, visc_linear, visc_quadratic, conduction, reach, vf, level,
-                        pass_level, force, dissipation, heat, closing, damping, visc_coef,
-                        touching)
+                        c, theta, cv, visc_linear, contact_linear, visc_quadratic, conduction,
+                        reach, vf, level, pass_level, force, dissipation, heat, closing,
+                        damping, visc_coef, touching)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass, c,
-                    theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force, level,
-                    pass_level, force, dissipation, heat, closing, damping, visc_coef, touching):
+                    theta, cv, visc_linear, contact_linear, visc_quadratic, conduction, reach,
+                    visc_force, level, pass_level, force, dissipation, heat, closing, damping,
+                    visc_coef, touching):
     m = pi.shape[0]
     n = force.shape[0]
     fbuf = np.empty((nt, n, 3))
@@ -321,9 +330,9 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_
         sbuf[t] = 0.0
         lo, hi = chunk(m, t, nt)
         _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                      c, theta, cv, visc_linear, visc_quadratic, conduction, reach, visc_force,
-                      level, pass_level, fbuf[t], sbuf[t, 0], sbuf[t, 1], sbuf[t, 2],
-                      sbuf[t, 3], visc_coef, sbuf[t, 4])
+                      c, theta, cv, visc_linear, contact_linear, visc_quadratic, conduction,
+                      reach, visc_force, level, pass_level, fbuf[t], sbuf[t, 0], sbuf[t, 1],
+                      sbuf[t, 2], sbuf[t, 3], visc_coef, sbuf[t, 4])
     for i in numba.prange(n):
         for t in range(nt):
             for d in range(3):

@@ -109,7 +109,7 @@ def _elastic_body(comm: MPI.Comm, cell_size: float, *, length: float, size: floa
     Centred at 0, linear viscosity off (at 20 m/s a pulse is elastic).
     """
     doc = {"scene": {"end_time": 1.0}, "resolution": {"cell_size": cell_size},
-           "numerics": {"viscosity_linear": 0.0},
+           "numerics": {"viscosity_linear": 0.0, "viscosity_linear_contact": 0.0},
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": length,
                        "size": [size, size], "center": [0, 0, 0]}]}
     return _sim(comm, doc, **numerics)
@@ -270,7 +270,8 @@ def uniform_compression(comm: MPI.Comm, cell_size: float, *, stretch: float = 0.
 
     wall0 = time.perf_counter()
     doc = {"scene": {"end_time": 1.0}, "resolution": {"cell_size": cell_size},
-           "numerics": {"viscosity_linear": 0.0, "viscosity_quadratic": 0.0},
+           "numerics": {"viscosity_linear": 0.0, "viscosity_linear_contact": 0.0,
+                        "viscosity_quadratic": 0.0},
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": 0.6,
                        "size": [0.6, 0.6], "center": [0, 0, 0]}]}
     sim = _sim(comm, doc, density=density)

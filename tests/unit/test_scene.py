@@ -78,6 +78,7 @@ def mutate(path, value):
     (("numerics",), {"cfl": 2.0}, "numerics.cfl"),
     (("numerics",), {"viscosity_update": "implicit"}, "numerics.viscosity_update"),
     (("numerics",), {"contact_surface": "glue"}, "numerics.contact_surface"),
+    (("numerics",), {"viscosity_linear_contact": -0.1}, "numerics.viscosity_linear_contact"),
     # the relaxation lives in kick-drift-kick's kicks: not with a Runge-Kutta scheme
     (("numerics",), {"viscosity_update": "kick", "scheme": "3bs"}, "numerics.viscosity_update"),
     (("materials",), {"al": {"base": "aluminium", "density": 0}}, "materials.al.density"),

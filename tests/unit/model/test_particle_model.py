@@ -8,6 +8,10 @@ from hybrid_fx.scene import parse_scene
 from hybrid_fx.solvers.run import set_up
 from tests.conftest import plate_scene, squeezed_state
 
+#: Numerics with no viscosity (bonds' and contacts') and no conduction: U0 alone.
+NO_DISSIPATION = {"viscosity_linear": 0.0, "viscosity_linear_contact": 0.0,
+                  "viscosity_quadratic": 0.0, "conduction": 0.0}
+
 
 def assert_force_is_minus_gradient(model, y, force, keys):
     """-dU0/dc by central differences (step 1e-7 cm) matches ``force`` to 1e-6 in the
@@ -49,8 +53,7 @@ def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale, stif
     # particle's coordinates, Then -dU0/dc matches the force to 1e-6 (central differences,
     # step 1e-7 cm).
     comm = MPI.COMM_WORLD
-    sim = set_up(comm, parse_scene(plate_scene(viscosity_linear=0.0, viscosity_quadratic=0.0,
-                                               conduction=0.0, density=density,
+    sim = set_up(comm, parse_scene(plate_scene(**NO_DISSIPATION, density=density,
                                                contact_stiffening=stiffening)))
     model = sim.model
     ps = model.particles
@@ -68,8 +71,7 @@ def test_forces_are_the_exact_gradient_of_the_stored_energy(density, scale, stif
 
 def _faces_touching(contact_surface):
     """The blocks of plate_scene with their faces 0.1 mm apart (a tenth of a cell)."""
-    doc = plate_scene(viscosity_linear=0.0, viscosity_quadratic=0.0, conduction=0.0,
-                      contact_surface=contact_surface)
+    doc = plate_scene(**NO_DISSIPATION, contact_surface=contact_surface)
     doc["bodies"][1]["center"] = [0, 0, 0.41]
     return doc
 
@@ -143,8 +145,7 @@ def test_energy_drift_below_1e_4_over_1000_small_steps_without_dissipation():
     # Then |H(t) - H(0)| / H(0) < 1e-4. The error is first order in the step, not fourth: the
     # eq 4 kernel has a kink at r = r0 where the lattice sits at rest (docs/method.md).
     comm = MPI.COMM_WORLD
-    doc = plate_scene(viscosity_linear=0.0, viscosity_quadratic=0.0, conduction=0.0,
-                      scheme="4", cfl=0.02)
+    doc = plate_scene(**NO_DISSIPATION, scheme="4", cfl=0.02)
     sim = set_up(comm, parse_scene(doc))
     e0, _, e1, _, _ = run_steps(sim, 1000)
     _, internal = sim.model.energies(sim.integrator.state())
@@ -308,3 +309,16 @@ def test_a_stiff_viscosity_in_the_kicks_runs_at_the_wave_step():
     assert "rate" not in integ.bound_counts
     assert max(ratios) > 10 * 0.6 * 0.5  # the explicit bound: dt D <= safety / 2
     assert abs(e1 - e0) / e0 < 1e-2
+
+
+def test_the_scenes_two_linear_viscosities_reach_the_model():
+    # The bonds' c_l and eq 5's (where bodies meet), as [numerics] names them; eq 5's is the
+    # bonds' unless given.
+    comm = MPI.COMM_WORLD
+    d = set_up(comm, parse_scene(plate_scene())).model.dissipation
+    assert (d.linear, d.contact_linear) == (0.25, 0.25)
+    d = set_up(comm, parse_scene(plate_scene(viscosity_linear=0.07))).model.dissipation
+    assert (d.linear, d.contact_linear) == (0.07, 0.07)
+    d = set_up(comm, parse_scene(plate_scene(viscosity_linear=0.07,
+                                             viscosity_linear_contact=0.4))).model.dissipation
+    assert (d.linear, d.contact_linear) == (0.07, 0.4)

@@ -152,6 +152,29 @@ def test_stiffened_contact_kernel_between_bodies():
         assert contact[i] == pytest.approx(b["rho0"][j] * BETA * g, rel=1e-14)
 
 
+def test_eq_5_pairs_take_the_contact_linear_viscosity_and_bonds_the_other():
+    # Given a compressed reference bond (r0 > 0) and an eq 5 pair (r0 = 0), both closing at
+    # 0.05 cm/us, no quadratic term, When the pair forces run with c_l 0.05 for bonds and
+    # 0.25 for contacts, Then each pair's coefficient is m c_l c / h with its own c_l (and
+    # contact_linear left out means one c_l for both).
+    h = np.full(4, 0.02)
+    x = np.array([[0.0, 0, 0], [0.03, 0, 0], [1.0, 0, 0], [1.03, 0, 0]])
+    v = np.zeros((4, 3))
+    v[0::2, 0], v[1::2, 0] = 0.025, -0.025
+    pi, pj, r0 = np.array([0, 2], np.int32), np.array([1, 3], np.int32), np.array([0.035, 0.0])
+    n, m, c = 4, 1e-3, 0.5
+    for contact_linear, expected in ((0.25, [0.05, 0.25]), (None, [0.05, 0.05])):
+        force, diss, heat, closing, damping, touching = (np.zeros((n, 3)),
+                                                         *(np.zeros(n) for _ in range(5)))
+        coef = np.zeros(2)
+        kernels.pair_forces(pi, pj, r0, x, v, np.full(n, RHO0), h, np.ones(n), BETA,
+                            np.full(n, 1e-4), np.full(n, 1e-4), np.full(n, m), np.full(n, c),
+                            np.ones(n), np.full(n, 0.009), 0.05, 0.0, 0.0, np.full(n, 0.05),
+                            force, diss, heat, closing, damping, coef, touching,
+                            contact_linear=contact_linear)
+        np.testing.assert_allclose(coef, m / 0.02 * c * np.array(expected), rtol=1e-14)
+
+
 def test_only_pairs_that_carry_a_force_mark_their_particles_as_touching():
     # Given a contact pair inside eq 5's support (0, 1), one approaching from just outside it
     # but within the kernel reach (2, 3), and a lone particle (4), all hot (large sound
@@ -265,8 +288,8 @@ def test_threaded_pair_passes_agree_with_one_thread_to_round_off():
         np.testing.assert_allclose(q, p, rtol=1e-13, atol=1e-15)
     a = rng.uniform(0.0, 1e-4, n)
     common = (pi, pj, r0, x, v, b["rho0"], b["h"], b["nhat"], BETA, 2.0, a, a, np.full(n, 1e-3),
-              np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 1.0, 0.1,
-              np.ones(n), 1.0, np.zeros(n, dtype=np.int64), 0)
+              np.full(n, 0.5), rng.uniform(0.3, 1.0, n), np.full(n, 0.009), 0.5, 0.25, 1.0,
+              0.1, np.ones(n), 1.0, np.zeros(n, dtype=np.int64), 0)
 
     one, three = one_and_three_threads(
         kernels._forces_range, kernels._forces_threads, len(pi), common,
