@@ -109,8 +109,7 @@ def worker(*, particles: int, steps: int, strength: bool = True) -> int:
                          body_material=np.zeros(1, np.int32), material_density=np.array([2.7]))
     num = Numerics()
     model = ParticleModel(comm, ps, [ALUMINIUM], strength=strength, density=num.density,
-                          dissipation=Dissipation(num.viscosity_linear, num.viscosity_quadratic,
-                                                  num.conduction, num.viscosity_linear_contact),
+                          dissipation=Dissipation.of(num),
                           viscosity_update=num.viscosity_update)
     y0 = model.initial_state(np.zeros((ps.size_local, 3)))
     y0[:, :3] *= COMPRESSION

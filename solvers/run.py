@@ -62,7 +62,7 @@ class Simulation:
             density += ", bodies meet at their cells' faces"
         terms = [density, "particle pressure forces dU0/dc", *eos]
         d = self.model.dissipation
-        if d.linear > 0 or d.contact_linear > 0 or d.quadratic > 0:
+        if d.linear > 0 or d.linear_contact > 0 or d.quadratic > 0:
             terms.append("numerical viscosity eq 27 (approaching pairs)")
         if d.conduction > 0:
             terms.append("numerical conduction eq 30")
@@ -98,9 +98,7 @@ def set_up(comm: MPI.Comm, scene: Scene, *, petsc_options: dict[str, str] | None
                                 material_density=density)
     num = scene.numerics
     model = ParticleModel(comm, particles, [scene.materials[n] for n in names],
-                          dissipation=Dissipation(num.viscosity_linear,
-                                                  num.viscosity_quadratic, num.conduction,
-                                                  num.viscosity_linear_contact),
+                          dissipation=Dissipation.of(num),
                           density=num.density, viscosity_update=num.viscosity_update,
                           contact_stiffening=num.contact_stiffening,
                           contact_surface=num.contact_surface)

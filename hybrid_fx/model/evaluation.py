@@ -8,9 +8,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from hybrid_fx.scene import Numerics
 
 
 @dataclass(frozen=True)
@@ -18,21 +22,24 @@ class Dissipation:
     """Dimensionless coefficients of the numerical viscosity (eq 27) and conduction (eq 30).
 
     Attributes:
-        linear: c_l of the bodies' own (reference) pairs [-].
+        linear: c_l of every pair but eq 5's [-].
         quadratic: c_q [-].
         conduction: c_k [-].
-        linear_contact: c_l of eq 5's contact pairs [-] (None: ``linear``).
+        linear_contact: c_l of eq 5's pairs, where bodies meet [-].
     """
 
     linear: float
     quadratic: float
     conduction: float
-    linear_contact: float | None = None
+    linear_contact: float
 
-    @property
-    def contact_linear(self) -> float:
-        """c_l of eq 5's pairs [-]."""
-        return self.linear if self.linear_contact is None else self.linear_contact
+    @classmethod
+    def of(cls, numerics: Numerics) -> Dissipation:
+        """The scene's coefficients; eq 5's c_l is ``viscosity_linear`` unless given."""
+        contact = numerics.viscosity_linear_contact
+        return cls(numerics.viscosity_linear, numerics.viscosity_quadratic,
+                   numerics.conduction,
+                   numerics.viscosity_linear if contact is None else contact)
 
 
 @dataclass

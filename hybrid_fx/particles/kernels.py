@@ -226,7 +226,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
             mbar = 2.0 * mass[i] * mass[j] / (mass[i] + mass[j])
             hbar = 0.5 * (h[i] + h[j])
             cbar = 0.5 * (c[i] + c[j])
-            # eq 5's pairs (bodies meeting) keep a stiffer linear damping than the bonds.
+            # eq 5's pairs (where bodies meet) may have a linear damping of their own.
             linear = contact_linear if r0[p] == 0.0 else visc_linear
             coef = mbar / hbar * (linear * cbar + visc_quadratic * speed)
             visc_coef[p] = coef

@@ -316,9 +316,9 @@ def test_the_scenes_two_linear_viscosities_reach_the_model():
     # bonds' unless given.
     comm = MPI.COMM_WORLD
     d = set_up(comm, parse_scene(plate_scene())).model.dissipation
-    assert (d.linear, d.contact_linear) == (0.25, 0.25)
+    assert (d.linear, d.linear_contact) == (0.25, 0.25)
     d = set_up(comm, parse_scene(plate_scene(viscosity_linear=0.07))).model.dissipation
-    assert (d.linear, d.contact_linear) == (0.07, 0.07)
+    assert (d.linear, d.linear_contact) == (0.07, 0.07)
     d = set_up(comm, parse_scene(plate_scene(viscosity_linear=0.07,
                                              viscosity_linear_contact=0.4))).model.dissipation
-    assert (d.linear, d.contact_linear) == (0.07, 0.4)
+    assert (d.linear, d.linear_contact) == (0.07, 0.4)
