@@ -97,11 +97,12 @@ class Numerics:
             Runge-Kutta type (``-ts_rk_type``): one of :data:`SCHEMES`.
         viscous_safety: Fraction of the scheme's stability limit for the explicit viscosity
             that the step uses [-] (0 < viscous_safety <= 1; docs/stability.md).
-        viscosity_linear: Linear numerical viscosity coefficient (eq 27, C0 term) [-]; of
-            every pair but eq 5's where ``viscosity_linear_contact`` is given.
+        viscosity_linear: Linear numerical viscosity coefficient (eq 27, C0 term) of every
+            pair but eq 5's [-]: the bodies' own pairs.
         viscosity_linear_contact: The same for eq 5's pairs, where bodies (and debris) meet
-            [-] (None, the default: ``viscosity_linear``). 0.05 for the bonds with 0.25
-            here is measured in docs/method.md ("The linear viscosity at 0.05").
+            [-]. The first contact's damping keeps the lattice next to a fast contact from
+            buckling; inside the bodies 0.05 leaves the shocks' heat and the releases'
+            tension as they should be (docs/method.md, "The linear viscosity at 0.05").
         viscosity_quadratic: Quadratic numerical viscosity coefficient (C1 term) [-].
         conduction: Numerical conduction coefficient (eq 30) [-].
         contact_stiffening: gamma of the stiffened eq 5 kernel, g(q) = (1 - q)
@@ -134,8 +135,8 @@ class Numerics:
     cfl: float = 0.4
     scheme: str = "kdk"
     viscous_safety: float = 0.6
-    viscosity_linear: float = 0.25
-    viscosity_linear_contact: float | None = None
+    viscosity_linear: float = 0.05
+    viscosity_linear_contact: float = 0.25
     viscosity_quadratic: float = 1.0
     conduction: float = 0.1
     contact_stiffening: float = 0.0

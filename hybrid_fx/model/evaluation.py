@@ -35,11 +35,9 @@ class Dissipation:
 
     @classmethod
     def of(cls, numerics: Numerics) -> Dissipation:
-        """The scene's coefficients; eq 5's c_l is ``viscosity_linear`` unless given."""
-        contact = numerics.viscosity_linear_contact
+        """The scene's coefficients."""
         return cls(numerics.viscosity_linear, numerics.viscosity_quadratic,
-                   numerics.conduction,
-                   numerics.viscosity_linear if contact is None else contact)
+                   numerics.conduction, numerics.viscosity_linear_contact)
 
 
 @dataclass

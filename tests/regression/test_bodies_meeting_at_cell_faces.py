@@ -36,19 +36,21 @@ def test_the_contact_layers_are_not_heated_by_creeping_faces(planar):
         "temperature"]
 
 
-@pytest.mark.parametrize("speed, fails", [(0.96 * THRESHOLD_M_S, False),
-                                          (1.15 * THRESHOLD_M_S, True)])
+@pytest.mark.parametrize("speed, fails", [(0.90 * THRESHOLD_M_S, False),
+                                          (1.10 * THRESHOLD_M_S, True)])
 def test_a_free_flyer_spalls_within_15_percent_of_the_analytic_threshold(speed, fails):
-    # Measured (2026-12-25, with the affine correction's translation term): no element fails
-    # at 155 (the first case), 170, 175 and 180 m/s; 8 at 183 and 51 at 185.8 (the second
-    # case), all by tension: the threshold lies at +11.4% to +13.2% (+8% to +11% before the
-    # term). The column's peak tension reads 10-12% under the analytic below it. With eq 5
-    # between every pair the flyer's pulse is a long soft ramp: at 200 m/s its tension read
-    # 0.49 GPa of 1.49 and nothing failed.
+    # Measured (2026-12-25, c_l = 0.05 on the bodies' own pairs and 0.25 on eq 5's, the
+    # default): no element fails at 145 (the first case), 150 and 155 m/s, the column's
+    # peak tension +2.6%, +0.1%, -0.7% of the analytic; 16 elements fail at 160 m/s, all by
+    # tension: the threshold lies at -4.1% to -1.0%. With c_l = 0.25 on every pair no
+    # element failed up to 180 m/s and the tension read 9-12% under the analytic (the
+    # viscosity damped the releases): the threshold was +11% to +13%. With eq 5 between
+    # every pair the flyer's pulse is a long soft ramp: at 200 m/s its tension read 0.49 GPa
+    # of 1.49 and nothing failed.
     r = spall(MPI.COMM_WORLD, 0.05, speed_m_s=speed, free_flyer=True,
               contact_surface="cell_faces")
     assert (r["failed_elements"] > 0) == fails
     if fails:
         assert r["failed_by_cause"]["tensile_damage"] == r["failed_elements"]
     else:
-        assert -0.15 < r["errors"]["tension"] < 0.0
+        assert abs(r["errors"]["tension"]) < 0.1

@@ -12,8 +12,9 @@ import pytest
 
 pytestmark = pytest.mark.serial  # spawns its own runs; one rank only
 
-# Measured at 3 km/s (cell 0.05 cm, 0.5 us): a 0.05 cm sphere leaves the plate intact, 0.1 and
-# 0.15 cm spheres perforate it.
+# Measured (cell 0.05 cm, 0.5 us, 2026-12-25): at 2 km/s 0.05 and 0.1 cm spheres leave the
+# plate intact and a 0.15 cm sphere perforates it; at 3 km/s all three perforate it (with
+# c_l = 0.25 on the bodies' own pairs, before 2026-12-25, the 0.05 cm sphere did not).
 SCENE = """
 [scene]
 name = "tiny"
@@ -74,7 +75,7 @@ def test_ballistic_limit_bracket_is_consistent(tmp_path):
     out = study(tmp_path, "limit", """
 [ballistic_limit]
 velocity = "bodies[1].velocity.speed"
-velocities = ["3 km/s"]
+velocities = ["2 km/s"]
 size = "bodies[1].diameter"
 lo = "0.05 cm"
 hi = "0.15 cm"

@@ -312,13 +312,13 @@ def test_a_stiff_viscosity_in_the_kicks_runs_at_the_wave_step():
 
 
 def test_the_scenes_two_linear_viscosities_reach_the_model():
-    # The bonds' c_l and eq 5's (where bodies meet), as [numerics] names them; eq 5's is the
-    # bonds' unless given.
+    # The bonds' c_l and eq 5's (where bodies meet), as [numerics] names them, each with its
+    # own default (0.05 and 0.25).
     comm = MPI.COMM_WORLD
     d = set_up(comm, parse_scene(plate_scene())).model.dissipation
-    assert (d.linear, d.linear_contact) == (0.25, 0.25)
+    assert (d.linear, d.linear_contact) == (0.05, 0.25)
     d = set_up(comm, parse_scene(plate_scene(viscosity_linear=0.07))).model.dissipation
-    assert (d.linear, d.linear_contact) == (0.07, 0.07)
+    assert (d.linear, d.linear_contact) == (0.07, 0.25)
     d = set_up(comm, parse_scene(plate_scene(viscosity_linear=0.07,
                                              viscosity_linear_contact=0.4))).model.dissipation
     assert (d.linear, d.linear_contact) == (0.07, 0.4)
