@@ -200,6 +200,7 @@ def write_report(folder: Path, results: dict[str, Any], *, command: str, machine
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "figures").mkdir(exist_ok=True)
@@ -234,20 +235,32 @@ def write_report(folder: Path, results: dict[str, Any], *, command: str, machine
                 (h5, w5), (h1, w1) = v["needed_0.05"], v["needed_0.01"]
                 lines.append(f"| {variant} | {key} | {_fmt(v['order'])} | {_fmt(h5)} | "
                              f"{_fmt(w5)} | {_fmt(h1)} | {_fmt(w1)} |")
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-        for variant in summary[name]:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+        # A colour per error and a line style per variant, each listed once beside the
+        # plots: a legend of every (error, variant) pair covered the plots it explained.
+        colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+        styles = ("o-", "s--", "^:", "d-.", "v-", "P--", "X:")
+        variants = list(summary[name])
+        for vi, variant in enumerate(variants):
             sel = [s for s in ss if str(s["variant"]) == variant]
-            for key in keys:
+            for ki, key in enumerate(keys):
                 err = [max(abs(s["errors"][key]), 1e-16) for s in sel]
                 for ax, x in zip(axes, ("cpu_s", "particles"), strict=True):
-                    ax.loglog([s[x] for s in sel], err, "o-", label=f"{key} ({variant})")
+                    ax.loglog([s[x] for s in sel], err, styles[vi % len(styles)],
+                              color=colours[ki % len(colours)], markersize=4)
         for ax, label in zip(axes, ("CPU time [s]", "particles"), strict=True):
             ax.set_xlabel(label)
             ax.set_ylabel("|relative error|")
             ax.grid(True, which="both", alpha=0.3)
-        axes[0].legend(fontsize=7)
+        handles = [Line2D([], [], color=colours[ki % len(colours)], lw=2, label=key)
+                   for ki, key in enumerate(keys)]
+        if len(variants) > 1:
+            handles += [Line2D([], [], color="k", linestyle=styles[vi % len(styles)][1:],
+                               marker=styles[vi % len(styles)][0], label=str(variant))
+                        for vi, variant in enumerate(variants)]
+        fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False)
         fig.suptitle(res["title"])
-        fig.tight_layout()
+        fig.tight_layout(rect=(0, 0, 0.84, 1))
         png = folder / "figures" / f"verification_{name}.png"
         fig.savefig(png, dpi=90)
         plt.close(fig)
