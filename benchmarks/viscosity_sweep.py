@@ -1,8 +1,11 @@
 """The planar impact's Rankine-Hugoniot errors against the linear viscosity c_l.
 
-The sweep behind the default c_l (docs/verification.md, "the linear viscosity halved"):
-symmetric aluminium impacts at 0.5 mm cells, 1.6 cm wide as ``hybrid-fx verify``, every other
-numerics field default. Outside ``make test`` (about a minute a run on 2 cores), e.g.
+The sweep behind the default c_l (docs/verification.md, "the linear viscosity halved"; and
+docs/method.md, "The linear viscosity at 0.05"): symmetric aluminium impacts at 0.5 mm
+cells, 1.6 cm wide as ``hybrid-fx verify``, every other numerics field default. The c_l
+swept is ``numerics.viscosity_linear``, the bodies' own pairs'; eq 5's pairs, where the
+plates meet, keep ``viscosity_linear_contact`` (0.25 by default). Outside ``make test``
+(about a minute a run on 2 cores), e.g.
 
     .venv/bin/mpirun -n 2 .venv/bin/python benchmarks/viscosity_sweep.py --speeds 2 5 10
 
@@ -23,8 +26,8 @@ from hybrid_fx.verification.planar import measure
 def main() -> None:
     """Parse the arguments and run the sweep; collective."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--viscosity-linear", type=float, nargs="+", default=[0.5, 0.25],
-                    help="c_l values [-]")
+    ap.add_argument("--viscosity-linear", type=float, nargs="+", default=[0.25, 0.05],
+                    help="c_l values of the bodies' own pairs [-]")
     ap.add_argument("--speeds", type=float, nargs="+", default=[2.0, 5.0, 10.0],
                     help="impact speeds [km/s]")
     ap.add_argument("--cell-size", type=float, default=0.05, help="cell size [cm]")
