@@ -255,8 +255,9 @@ def write_report(folder: Path, results: dict[str, Any], *, command: str, machine
         handles = [Line2D([], [], color=colours[ki % len(colours)], lw=2, label=key)
                    for ki, key in enumerate(keys)]
         if len(variants) > 1:
-            handles += [Line2D([], [], color="k", linestyle=styles[vi % len(styles)][1:],
-                               marker=styles[vi % len(styles)][0], label=str(variant))
+            # (an empty line of the same format string is the variant's legend entry)
+            handles += [axes[0].plot([], [], styles[vi % len(styles)], color="k",
+                                     label=str(variant))[0]
                         for vi, variant in enumerate(variants)]
         fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False)
         fig.suptitle(res["title"])
