@@ -258,7 +258,7 @@ class ParticleModel:
                             heat, closing, damping, visc_coef, touching,
                             viscous_force=self.viscosity_update == "rates",
                             stiffening=self.density_model.contact_stiffening, level=level,
-                            pass_level=pass_level, contact_linear=d.linear_contact)
+                            pass_level=pass_level, visc_linear_contact=d.linear_contact)
         if self.density_model.stencil is not None:
             deformation.bond_forces(self.density_model.bonds, ev.xl, nb.x0, ev.g_l, ev.q_l,
                                     ev.spring_l, ev.shift_l, force, level=level,

@@ -150,7 +150,7 @@ def _density_threads(nt, pi, pj, r0, x, rho0, h, nhat, beta, stiffening, rho, rh
 
 @numba.njit(cache=True, error_model="numpy")
 def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                  c, theta, cv, visc_linear, contact_linear, visc_quadratic, conduction, reach,
+                  c, theta, cv, visc_linear, visc_linear_contact, visc_quadratic, conduction, reach,
                   visc_force, level, pass_level, force, dissipation, heat, closing, damping,
                   visc_coef, touching):
     """:func:`pair_forces` over the pairs [lo, hi); local."""
@@ -227,7 +227,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
             hbar = 0.5 * (h[i] + h[j])
             cbar = 0.5 * (c[i] + c[j])
             # eq 5's pairs (where bodies meet) may have a linear damping of their own.
-            linear = contact_linear if r0[p] == 0.0 else visc_linear
+            linear = visc_linear_contact if r0[p] == 0.0 else visc_linear
             coef = mbar / hbar * (linear * cbar + visc_quadratic * speed)
             visc_coef[p] = coef
             damping[i] += coef / mass[i]
@@ -252,7 +252,7 @@ def _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, 
 def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta, cv,
                 visc_linear, visc_quadratic, conduction, reach, force, dissipation, heat,
                 closing, damping, visc_coef, touching, *, viscous_force=True,
-                stiffening=0.0, level=None, pass_level=0, contact_linear=None):
+                stiffening=0.0, level=None, pass_level=0, visc_linear_contact=None):
     """Conservative, viscous and conduction terms of every pair; local.
 
     Args (arrays of owned + halo particles unless noted):
@@ -294,31 +294,31 @@ def pair_forces(pi, pj, r0, x, v, rho0, h, nhat, beta, a, a_ref, mass, c, theta,
             conduction and ``damping`` where the finer of its two particles is; the
             other pairs are skipped and their ``visc_coef`` left as it was.
         pass_level: The bin whose terms this call takes.
-        contact_linear: The linear viscosity's coefficient of eq 5's pairs (r0 == 0, where
+        visc_linear_contact: The linear viscosity's coefficient of eq 5's pairs (r0 == 0, where
             bodies and debris meet) [-]; None: ``visc_linear``.
     """
     vf = 1.0 if viscous_force else 0.0
     m = pi.shape[0]
-    if contact_linear is None:
-        contact_linear = visc_linear
+    if visc_linear_contact is None:
+        visc_linear_contact = visc_linear
     if level is None:
         level, pass_level = NO_BINS, -1  # every term, no bin to read
     nt = threads_for(m, MIN_PAIRS_PER_THREAD)
     if nt == 1:
         _forces_range(0, m, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                      c, theta, cv, visc_linear, contact_linear, visc_quadratic, conduction,
+                      c, theta, cv, visc_linear, visc_linear_contact, visc_quadratic, conduction,
                       reach, vf, level, pass_level, force, dissipation, heat, closing, damping,
                       visc_coef, touching)
     else:
         _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                        c, theta, cv, visc_linear, contact_linear, visc_quadratic, conduction,
+                        c, theta, cv, visc_linear, visc_linear_contact, visc_quadratic, conduction,
                         reach, vf, level, pass_level, force, dissipation, heat, closing,
                         damping, visc_coef, touching)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass, c,
-                    theta, cv, visc_linear, contact_linear, visc_quadratic, conduction, reach,
+                    theta, cv, visc_linear, visc_linear_contact, visc_quadratic, conduction, reach,
                     visc_force, level, pass_level, force, dissipation, heat, closing, damping,
                     visc_coef, touching):
     m = pi.shape[0]
@@ -330,7 +330,7 @@ def _forces_threads(nt, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_
         sbuf[t] = 0.0
         lo, hi = chunk(m, t, nt)
         _forces_range(lo, hi, pi, pj, r0, x, v, rho0, h, nhat, beta, stiffening, a, a_ref, mass,
-                      c, theta, cv, visc_linear, contact_linear, visc_quadratic, conduction,
+                      c, theta, cv, visc_linear, visc_linear_contact, visc_quadratic, conduction,
                       reach, visc_force, level, pass_level, fbuf[t], sbuf[t, 0], sbuf[t, 1],
                       sbuf[t, 2], sbuf[t, 3], visc_coef, sbuf[t, 4])
     for i in numba.prange(n):

@@ -35,6 +35,8 @@ from hybrid_fx.materials import ALUMINIUM
 from hybrid_fx.scene import parse_scene
 
 WAVE_SPEED = 0.002  # 20 m/s [cm/us]: elastic, the uniaxial yield point is ~120 m/s
+#: [numerics] with no linear viscosity on any pair (the bodies' own and eq 5's).
+NO_LINEAR_VISCOSITY = {"viscosity_linear": 0.0, "viscosity_linear_contact": 0.0}
 
 
 def _result(cell: float, particles: int, wall: float, errors: dict[str, float],
@@ -109,7 +111,7 @@ def _elastic_body(comm: MPI.Comm, cell_size: float, *, length: float, size: floa
     Centred at 0, linear viscosity off (at 20 m/s a pulse is elastic).
     """
     doc = {"scene": {"end_time": 1.0}, "resolution": {"cell_size": cell_size},
-           "numerics": {"viscosity_linear": 0.0, "viscosity_linear_contact": 0.0},
+           "numerics": dict(NO_LINEAR_VISCOSITY),
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": length,
                        "size": [size, size], "center": [0, 0, 0]}]}
     return _sim(comm, doc, **numerics)
@@ -270,8 +272,7 @@ def uniform_compression(comm: MPI.Comm, cell_size: float, *, stretch: float = 0.
 
     wall0 = time.perf_counter()
     doc = {"scene": {"end_time": 1.0}, "resolution": {"cell_size": cell_size},
-           "numerics": {"viscosity_linear": 0.0, "viscosity_linear_contact": 0.0,
-                        "viscosity_quadratic": 0.0},
+           "numerics": {**NO_LINEAR_VISCOSITY, "viscosity_quadratic": 0.0},
            "bodies": [{"type": "plate", "material": "aluminium", "thickness": 0.6,
                        "size": [0.6, 0.6], "center": [0, 0, 0]}]}
     sim = _sim(comm, doc, density=density)

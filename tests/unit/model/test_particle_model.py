@@ -6,11 +6,11 @@ from mpi4py import MPI
 
 from hybrid_fx.scene import parse_scene
 from hybrid_fx.solvers.run import set_up
+from hybrid_fx.verification.problems import NO_LINEAR_VISCOSITY
 from tests.conftest import plate_scene, squeezed_state
 
 #: Numerics with no viscosity (bonds' and contacts') and no conduction: U0 alone.
-NO_DISSIPATION = {"viscosity_linear": 0.0, "viscosity_linear_contact": 0.0,
-                  "viscosity_quadratic": 0.0, "conduction": 0.0}
+NO_DISSIPATION = {**NO_LINEAR_VISCOSITY, "viscosity_quadratic": 0.0, "conduction": 0.0}
 
 
 def assert_force_is_minus_gradient(model, y, force, keys):

@@ -156,14 +156,14 @@ def test_eq_5_pairs_take_the_contact_linear_viscosity_and_bonds_the_other():
     # Given a compressed reference bond (r0 > 0) and an eq 5 pair (r0 = 0), both closing at
     # 0.05 cm/us, no quadratic term, When the pair forces run with c_l 0.05 for bonds and
     # 0.25 for contacts, Then each pair's coefficient is m c_l c / h with its own c_l (and
-    # contact_linear left out means one c_l for both).
+    # visc_linear_contact left out means one c_l for both).
     h = np.full(4, 0.02)
     x = np.array([[0.0, 0, 0], [0.03, 0, 0], [1.0, 0, 0], [1.03, 0, 0]])
     v = np.zeros((4, 3))
     v[0::2, 0], v[1::2, 0] = 0.025, -0.025
     pi, pj, r0 = np.array([0, 2], np.int32), np.array([1, 3], np.int32), np.array([0.035, 0.0])
     n, m, c = 4, 1e-3, 0.5
-    for contact_linear, expected in ((0.25, [0.05, 0.25]), (None, [0.05, 0.05])):
+    for visc_linear_contact, expected in ((0.25, [0.05, 0.25]), (None, [0.05, 0.05])):
         force, diss, heat, closing, damping, touching = (np.zeros((n, 3)),
                                                          *(np.zeros(n) for _ in range(5)))
         coef = np.zeros(2)
@@ -171,7 +171,7 @@ def test_eq_5_pairs_take_the_contact_linear_viscosity_and_bonds_the_other():
                             np.full(n, 1e-4), np.full(n, 1e-4), np.full(n, m), np.full(n, c),
                             np.ones(n), np.full(n, 0.009), 0.05, 0.0, 0.0, np.full(n, 0.05),
                             force, diss, heat, closing, damping, coef, touching,
-                            contact_linear=contact_linear)
+                            visc_linear_contact=visc_linear_contact)
         np.testing.assert_allclose(coef, m / 0.02 * c * np.array(expected), rtol=1e-14)
 
 
